@@ -1,0 +1,90 @@
+//! Forward-pass benchmark: times the MAE at 196 and 49 visible patches, batch 1 and 8, on a
+//! checkpoint directory, so the same files can be timed by `bench/pytorch_forward.py`.
+//!
+//! `cargo bench --bench forward -- [--model DIR | --size large|base|small-map] [--runs N]
+//! [--batches 1,8] [--write DIR]`
+//! Without `--model` it writes random weights of `--size` (default large) to a temp dir (or to
+//! `--write DIR`, to hand the same files to PyTorch). Prints the median, min and max of N runs
+//! after one warm-up.
+
+use candle_core::{Device, Tensor};
+use mapmae::model::{weights, Mae, MaeConfig};
+use std::path::PathBuf;
+use std::time::Instant;
+
+fn arg(args: &[String], name: &str) -> Option<String> {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1).cloned())
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let runs: usize = arg(&args, "--runs").map(|s| s.parse()).transpose()?.unwrap_or(5);
+    let batches: Vec<usize> = arg(&args, "--batches")
+        .unwrap_or_else(|| "1,8".into())
+        .split(',')
+        .map(|s| s.trim().parse())
+        .collect::<Result<_, _>>()?;
+    let tmp;
+    let dir: PathBuf = match arg(&args, "--model") {
+        Some(d) => PathBuf::from(d),
+        None => {
+            let cfg = match arg(&args, "--size").as_deref().unwrap_or("large") {
+                "large" => MaeConfig::vit_large(),
+                "base" => MaeConfig::vit_base(),
+                "small-map" => MaeConfig::small_map(),
+                other => return Err(format!("unknown --size {other}").into()),
+            };
+            let d = match arg(&args, "--write") {
+                Some(d) => PathBuf::from(d),
+                None => {
+                    tmp = std::env::temp_dir().join(format!("mapmae-bench-{}", std::process::id()));
+                    tmp.clone()
+                }
+            };
+            eprintln!("writing random weights to {}", d.display());
+            weights::write_random_checkpoint(&d, &cfg, 0)?;
+            d
+        }
+    };
+    let model = Mae::load_dir(&dir, &Device::Cpu)?;
+    let cfg = model.config().clone();
+    let l = cfg.num_patches();
+    println!(
+        "model {} ({} M params), threads {}",
+        dir.display(),
+        cfg.parameter_count() / 1_000_000,
+        candle_core::utils::get_num_threads()
+    );
+    println!("| visible | batch | median ms | min ms | max ms |");
+    println!("|---|---|---|---|---|");
+    for &visible in &[l, l / 4] {
+        for &b in &batches {
+            let x = Tensor::randn(0f32, 1f32, (b, 3, cfg.image_size, cfg.image_size), &Device::Cpu)?;
+            // A fixed spread-out visible set (every 4th patch at 49), the same for each image.
+            let step = l / visible;
+            let set: Vec<usize> = (0..visible).map(|i| i * step).collect();
+            let sets = vec![set; b];
+            model.forward(&x, &sets)?; // warm-up
+            let mut times = Vec::with_capacity(runs);
+            for _ in 0..runs {
+                let t = Instant::now();
+                let y = model.forward(&x, &sets)?;
+                y.flatten_all()?.max(0)?.to_scalar::<f32>()?;
+                times.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+            times.sort_by(f64::total_cmp);
+            println!(
+                "| {visible} | {b} | {:.1} | {:.1} | {:.1} |",
+                times[times.len() / 2],
+                times[0],
+                times[times.len() - 1]
+            );
+        }
+    }
+    if arg(&args, "--model").is_none() && arg(&args, "--write").is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    Ok(())
+}

@@ -1,0 +1,7 @@
+//! mapmae: predict the unseen parts of top-down robot maps with a masked autoencoder.
+//!
+//! Data path of one request, one module per arrow: bytes -> [`mapio`] (decoding, validation,
+//! masks) -> [`engine`] (queue, batching) -> [`model`] (the MAE forward) -> labels / composite /
+//! variance -> [`planning`] (optional) -> encoded response ([`server`]).
+pub mod grid;
+pub mod model;

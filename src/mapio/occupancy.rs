@@ -1,0 +1,671 @@
+//! ROS `nav_msgs/OccupancyGrid` in and out, georeferencing untouched.
+//!
+//! Two facts drive this module. First, grid row 0 is the *bottom* of the map (cell (0,0) sits at
+//! `info.origin`) while image row 0 is the top, so every conversion flips rows; getting it wrong
+//! mirrors the map and is the most common integration bug. Second, a robotics caller will
+//! overlay our answer on their own map, so the answer must carry their `header` and `info`
+//! unchanged and their observed cells bit-identical; only cells they did not observe change.
+
+use serde::{Deserialize, Serialize};
+
+use super::decode::DecodeLimits;
+use super::error::{MapIoError, Result};
+use crate::grid::{Class, ClassMap};
+
+/// `std_msgs/Header`. `stamp` is kept as opaque JSON because ROS 1 (`secs`, `nsecs`) and ROS 2
+/// (`sec`, `nanosec`) spell it differently and we only echo it; other fields (ROS 1 `seq`) ride
+/// along in `extra` so the header comes back exactly as sent.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Header {
+    #[serde(default)]
+    pub frame_id: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stamp: Option<serde_json::Value>,
+    #[serde(flatten)]
+    pub extra: serde_json::Map<String, serde_json::Value>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Point {
+    pub x: f64,
+    pub y: f64,
+    #[serde(default)]
+    pub z: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    #[serde(default)]
+    pub x: f64,
+    #[serde(default)]
+    pub y: f64,
+    #[serde(default)]
+    pub z: f64,
+    #[serde(default = "one")]
+    pub w: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl Default for Quaternion {
+    fn default() -> Self {
+        Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }
+    }
+}
+
+impl Quaternion {
+    /// Rotation about z by `yaw` radians (what a map_server `origin: [x, y, yaw]` means).
+    pub fn from_yaw(yaw: f64) -> Quaternion {
+        Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: (yaw / 2.0).sin(),
+            w: (yaw / 2.0).cos(),
+        }
+    }
+
+    /// Heading about z; roll and pitch are dropped (a 2-D map cannot express them).
+    pub fn yaw(&self) -> f64 {
+        let s = 2.0 * (self.w * self.z + self.x * self.y);
+        let c = 1.0 - 2.0 * (self.y * self.y + self.z * self.z);
+        s.atan2(c)
+    }
+}
+
+/// `geometry_msgs/Pose` of cell (0,0)'s corner.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Pose {
+    pub position: Point,
+    #[serde(default)]
+    pub orientation: Quaternion,
+}
+
+/// `nav_msgs/MapMetaData`. Numbers are `f64` so whatever the caller wrote comes back verbatim.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapMetaData {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_load_time: Option<serde_json::Value>,
+    /// Metres per cell.
+    pub resolution: f64,
+    pub width: u32,
+    pub height: u32,
+    #[serde(default)]
+    pub origin: Pose,
+}
+
+/// `nav_msgs/OccupancyGrid`: `data[gy * width + gx]`, grid row `gy = 0` at the bottom.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OccupancyGrid {
+    #[serde(default)]
+    pub header: Header,
+    pub info: MapMetaData,
+    pub data: Vec<i8>,
+}
+
+/// Cell value meaning "unknown".
+pub const UNKNOWN: i8 = -1;
+/// Value written for predicted occupied cells.
+pub const OCCUPIED: i8 = 100;
+/// Value written for predicted free cells.
+pub const FREE: i8 = 0;
+
+impl OccupancyGrid {
+    /// Checks what every consumer relies on: the size matches the data, the size is within the
+    /// limits, values are -1 or 0..=100, and the georeferencing is made of finite numbers.
+    pub fn validate(&self, limits: &DecodeLimits) -> Result<()> {
+        let (w, h) = (self.info.width, self.info.height);
+        limits.check(w as u64, h as u64)?;
+        let expected = w as u64 * h as u64;
+        if self.data.len() as u64 != expected {
+            return Err(MapIoError::GridLength {
+                len: self.data.len(),
+                width: w,
+                height: h,
+                expected,
+            });
+        }
+        if let Some((index, &value)) = self
+            .data
+            .iter()
+            .enumerate()
+            .find(|&(_, &v)| !(v == UNKNOWN || (0..=100).contains(&v)))
+        {
+            return Err(MapIoError::GridValue { index, value });
+        }
+        let r = self.info.resolution;
+        if !(r.is_finite() && r > 0.0) {
+            return Err(MapIoError::NotPositive {
+                field: "info.resolution",
+                value: r,
+            });
+        }
+        let o = &self.info.origin;
+        for (field, value) in [
+            ("info.origin.position.x", o.position.x),
+            ("info.origin.position.y", o.position.y),
+            ("info.origin.position.z", o.position.z),
+            ("info.origin.orientation.x", o.orientation.x),
+            ("info.origin.orientation.y", o.orientation.y),
+            ("info.origin.orientation.z", o.orientation.z),
+            ("info.origin.orientation.w", o.orientation.w),
+        ] {
+            if !value.is_finite() {
+                return Err(MapIoError::NotFinite { field, value });
+            }
+        }
+        Ok(())
+    }
+
+    pub fn width(&self) -> usize {
+        self.info.width as usize
+    }
+
+    pub fn height(&self) -> usize {
+        self.info.height as usize
+    }
+
+    /// Index into `data` of image pixel (x, y): the row flip, in one place.
+    pub fn cell_index(&self, x: usize, y: usize) -> usize {
+        (self.height() - 1 - y) * self.width() + x
+    }
+}
+
+/// How cell values encode occupancy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Convention {
+    /// 0/1 when no value exceeds 1, else 0..100. A 0..100 grid holding only 0s and 1s (1 %
+    /// occupancy everywhere it is not 0) is implausible; a 0/1 grid is what ROS 2 docs describe
+    /// as "frequent", so the ambiguity is resolved towards 0/1.
+    #[default]
+    Auto,
+    /// ROS 1 semantics: 0..=100 percent, thresholded like map_server's trinary mode.
+    Percent,
+    /// 0 free, 1 occupied (`occupied_value = 1`); any other non-negative value is an error.
+    Binary,
+}
+
+/// Thresholds on p = value / 100, map_server's trinary rule: occupied if p > `occupied`, free
+/// if p < `free`, otherwise unknown. With the defaults (0.65, 0.196) that is 66..=100 occupied,
+/// 0..=19 free, 20..=65 unknown (so they are predicted, not trusted).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Thresholds {
+    #[serde(default = "default_occupied")]
+    pub occupied: f64,
+    #[serde(default = "default_free")]
+    pub free: f64,
+    #[serde(default)]
+    pub convention: Convention,
+}
+
+fn default_occupied() -> f64 {
+    0.65
+}
+fn default_free() -> f64 {
+    0.196
+}
+
+impl Default for Thresholds {
+    fn default() -> Self {
+        Thresholds {
+            occupied: default_occupied(),
+            free: default_free(),
+            convention: Convention::Auto,
+        }
+    }
+}
+
+impl Thresholds {
+    pub fn validate(&self) -> Result<()> {
+        for (field, value) in [
+            ("occupied threshold", self.occupied),
+            ("free threshold", self.free),
+        ] {
+            if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
+                return Err(MapIoError::OutOfRange {
+                    field,
+                    value,
+                    expected: "a probability in [0, 1]",
+                });
+            }
+        }
+        if self.free > self.occupied {
+            return Err(MapIoError::OutOfRange {
+                field: "free threshold",
+                value: self.free,
+                expected: "at most the occupied threshold",
+            });
+        }
+        Ok(())
+    }
+
+    /// Class of one 0..=100 value, `None` for unknown.
+    pub fn classify_percent(&self, v: i8) -> Option<Class> {
+        if v < 0 {
+            return None;
+        }
+        let p = v as f64 / 100.0;
+        if p > self.occupied {
+            Some(Class::Occupied)
+        } else if p < self.free {
+            Some(Class::Free)
+        } else {
+            None
+        }
+    }
+}
+
+/// An occupancy grid in image space: classes plus which pixels were observed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridClasses {
+    /// Image space (row 0 = top = grid row height-1). Unknown pixels hold `Class::Outside`, the
+    /// label the data sets give unexplored space; the mask, not this value, says they are unknown.
+    pub classes: ClassMap,
+    /// Per image pixel, row-major: true where the cell is free or occupied under the thresholds.
+    pub known: Vec<bool>,
+    /// The convention actually applied (what `Auto` resolved to), for the response.
+    pub convention: Convention,
+}
+
+/// Reads a validated grid into image space with the trinary rule.
+pub fn grid_to_classes(
+    grid: &OccupancyGrid,
+    thresholds: &Thresholds,
+    limits: &DecodeLimits,
+) -> Result<GridClasses> {
+    grid.validate(limits)?;
+    thresholds.validate()?;
+    let convention = match thresholds.convention {
+        Convention::Auto => {
+            if grid.data.iter().all(|&v| v <= 1) {
+                Convention::Binary
+            } else {
+                Convention::Percent
+            }
+        }
+        c => c,
+    };
+    let (w, h) = (grid.width(), grid.height());
+    let mut classes = ClassMap::filled(w, h, Class::Outside);
+    let mut known = vec![false; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let gi = grid.cell_index(x, y);
+            let v = grid.data[gi];
+            let c = match convention {
+                Convention::Binary => match v {
+                    -1 => None,
+                    0 => Some(Class::Free),
+                    1 => Some(Class::Occupied),
+                    value => return Err(MapIoError::BinaryGridValue { index: gi, value }),
+                },
+                _ => thresholds.classify_percent(v),
+            };
+            if let Some(c) = c {
+                classes.set(x, y, c);
+                known[y * w + x] = true;
+            }
+        }
+    }
+    Ok(GridClasses {
+        classes,
+        known,
+        convention,
+    })
+}
+
+/// What a predicted `Outside` cell becomes in the output grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutsideAs {
+    /// 100. Outside the building is not somewhere a robot can drive, and -1 would be read as
+    /// free by Nav2 whenever `track_unknown_space` is off (its default in many configs), sending
+    /// the planner through walls the model just predicted.
+    #[default]
+    Occupied,
+    /// -1, for callers who want "outside" kept distinct from walls and handle unknown themselves.
+    Unknown,
+}
+
+/// Options for writing predictions back into a grid.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ToGridOptions {
+    #[serde(default)]
+    pub outside_as: OutsideAs,
+}
+
+/// The caller's grid with every cell that is not `known` replaced by the prediction: free 0,
+/// occupied 100, outside per `opts`, and -1 where `abstain` is set. Known cells (image space, as
+/// returned by [`grid_to_classes`] or narrowed by a mask) keep the caller's exact value; header
+/// and info are cloned untouched.
+pub fn classes_to_grid(
+    input: &OccupancyGrid,
+    predicted: &ClassMap,
+    known: &[bool],
+    abstain: Option<&[bool]>,
+    opts: &ToGridOptions,
+) -> Result<OccupancyGrid> {
+    let (w, h) = (input.width(), input.height());
+    if input.data.len() != w * h {
+        return Err(MapIoError::GridLength {
+            len: input.data.len(),
+            width: input.info.width,
+            height: input.info.height,
+            expected: w as u64 * h as u64,
+        });
+    }
+    if predicted.width != w || predicted.height != h || predicted.data.len() != w * h {
+        return Err(MapIoError::SizeMismatch {
+            what: "predicted class map",
+            width: w,
+            height: h,
+            got_width: predicted.width,
+            got_height: predicted.height,
+        });
+    }
+    for (what, len) in [
+        ("known mask", Some(known.len())),
+        ("abstain mask", abstain.map(<[bool]>::len)),
+    ] {
+        if let Some(len) = len.filter(|&l| l != w * h) {
+            return Err(MapIoError::LengthMismatch {
+                what,
+                expected: w * h,
+                got: len,
+            });
+        }
+    }
+    let mut out = input.clone();
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            if known[i] {
+                continue;
+            }
+            let v = if abstain.is_some_and(|a| a[i]) {
+                UNKNOWN
+            } else {
+                match predicted.data[i] {
+                    Class::Free => FREE,
+                    Class::Occupied => OCCUPIED,
+                    Class::Outside => match opts.outside_as {
+                        OutsideAs::Occupied => OCCUPIED,
+                        OutsideAs::Unknown => UNKNOWN,
+                    },
+                }
+            };
+            out.data[input.cell_index(x, y)] = v;
+        }
+    }
+    Ok(out)
+}
+
+/// A per-pixel scalar (e.g. predictive variance) as a grid of 0..=100 on the caller's
+/// georeferencing, min-max normalised (a constant map becomes all 0), so RViz can show it.
+pub fn values_to_grid(input: &OccupancyGrid, values: &[f32]) -> Result<OccupancyGrid> {
+    let (w, h) = (input.width(), input.height());
+    if values.len() != w * h {
+        return Err(MapIoError::LengthMismatch {
+            what: "value map",
+            expected: w * h,
+            got: values.len(),
+        });
+    }
+    let (lo, hi) = super::encode::finite_range(values, "value map")?;
+    let mut out = input.clone();
+    out.data = vec![0; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let t = if hi > lo {
+                (values[y * w + x] - lo) / (hi - lo)
+            } else {
+                0.0
+            };
+            out.data[input.cell_index(x, y)] = (t * 100.0).round().clamp(0.0, 100.0) as i8;
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    pub(crate) fn grid(w: u32, h: u32, data: Vec<i8>) -> OccupancyGrid {
+        OccupancyGrid {
+            header: Header {
+                frame_id: "map".into(),
+                ..Default::default()
+            },
+            info: MapMetaData {
+                map_load_time: None,
+                resolution: 0.05,
+                width: w,
+                height: h,
+                origin: Pose {
+                    position: Point {
+                        x: -10.0,
+                        y: -2.5,
+                        z: 0.0,
+                    },
+                    orientation: Quaternion::from_yaw(0.3),
+                },
+            },
+            data,
+        }
+    }
+
+    #[test]
+    fn flip_puts_grid_row_zero_at_the_image_bottom() {
+        // 3 wide, 2 tall. Grid row 0 (bottom): occupied at gx=0 only; row 1 (top): free, unknown.
+        let g = grid(3, 2, vec![100, 0, 0, 0, -1, 0]);
+        let gc = grid_to_classes(&g, &Thresholds::default(), &DecodeLimits::default()).unwrap();
+        assert_eq!(gc.convention, Convention::Percent);
+        // Image row 1 is the bottom.
+        assert_eq!(gc.classes.get(0, 1), Class::Occupied);
+        assert_eq!(gc.classes.get(0, 0), Class::Free);
+        assert_eq!(gc.known, vec![true, false, true, true, true, true]);
+        assert_eq!(g.cell_index(1, 0), 4);
+    }
+
+    #[test]
+    fn trinary_thresholds_at_their_edges() {
+        let g = grid(6, 1, vec![19, 20, 65, 66, 100, 0]);
+        let gc = grid_to_classes(&g, &Thresholds::default(), &DecodeLimits::default()).unwrap();
+        assert_eq!(gc.known, vec![true, false, false, true, true, true]);
+        assert_eq!(gc.classes.get(0, 0), Class::Free);
+        assert_eq!(gc.classes.get(3, 0), Class::Occupied);
+        let t = Thresholds {
+            occupied: 0.5,
+            free: 0.3,
+            convention: Convention::Percent,
+        };
+        let gc = grid_to_classes(&g, &t, &DecodeLimits::default()).unwrap();
+        assert_eq!(gc.known, vec![true, true, true, true, true, true]);
+        assert_eq!(gc.classes.get(1, 0), Class::Free);
+        assert_eq!(gc.classes.get(2, 0), Class::Occupied);
+    }
+
+    #[test]
+    fn zero_one_convention_is_detected_or_requested() {
+        let g = grid(3, 1, vec![0, 1, -1]);
+        let gc = grid_to_classes(&g, &Thresholds::default(), &DecodeLimits::default()).unwrap();
+        assert_eq!(gc.convention, Convention::Binary);
+        assert_eq!(gc.classes.get(1, 0), Class::Occupied);
+        assert_eq!(gc.known, vec![true, true, false]);
+        // Forced percent: 1 % is free.
+        let pct = Thresholds {
+            convention: Convention::Percent,
+            ..Default::default()
+        };
+        let gc = grid_to_classes(&g, &pct, &DecodeLimits::default()).unwrap();
+        assert_eq!(gc.classes.get(1, 0), Class::Free);
+        // Forced binary with a 100 in it.
+        let bin = Thresholds {
+            convention: Convention::Binary,
+            ..Default::default()
+        };
+        let g2 = grid(2, 1, vec![0, 100]);
+        assert!(matches!(
+            grid_to_classes(&g2, &bin, &DecodeLimits::default()),
+            Err(MapIoError::BinaryGridValue {
+                index: 1,
+                value: 100
+            })
+        ));
+    }
+
+    #[test]
+    fn round_trip_keeps_header_info_and_observed_cells() {
+        // Asymmetric 4x3 grid with every kind of value, including intermediate ones.
+        let data = vec![0, 100, -1, 30, -1, -1, 5, 100, 70, -1, 0, -1];
+        let mut g = grid(4, 3, data.clone());
+        g.header.stamp = Some(serde_json::json!({"sec": 12, "nanosec": 5}));
+        g.header.extra.insert("seq".into(), serde_json::json!(7));
+        let gc = grid_to_classes(&g, &Thresholds::default(), &DecodeLimits::default()).unwrap();
+        // Predict "occupied" everywhere except outside in the top-left image pixel.
+        let mut pred = ClassMap::filled(4, 3, Class::Occupied);
+        pred.set(0, 0, Class::Outside);
+        let out = classes_to_grid(&g, &pred, &gc.known, None, &ToGridOptions::default()).unwrap();
+        assert_eq!(out.header, g.header);
+        assert_eq!(out.info, g.info);
+        for (i, (&a, &b)) in data.iter().zip(&out.data).enumerate() {
+            let observed = Thresholds::default().classify_percent(a).is_some();
+            if observed {
+                assert_eq!(a, b, "observed cell {i} changed");
+            } else {
+                assert_eq!(b, OCCUPIED, "cell {i}");
+            }
+        }
+        // Image pixel (0,0) is grid cell (0, 2) = index 8 (value 70: observed, so kept).
+        assert_eq!(out.data[8], 70);
+        // Abstain and outside-as-unknown.
+        let abstain: Vec<bool> = (0..12).map(|i| i == 5).collect(); // image (1,1) -> grid idx 5
+        let mut pred2 = ClassMap::filled(4, 3, Class::Outside);
+        pred2.set(1, 1, Class::Free);
+        let opts = ToGridOptions {
+            outside_as: OutsideAs::Unknown,
+        };
+        let out2 = classes_to_grid(&g, &pred2, &gc.known, Some(&abstain), &opts).unwrap();
+        assert_eq!(out2.data[5], UNKNOWN);
+        assert_eq!(out2.data[2], UNKNOWN);
+        let out3 = classes_to_grid(&g, &pred2, &gc.known, None, &opts).unwrap();
+        assert_eq!(out3.data[5], FREE);
+        // JSON round trip keeps the extra header fields.
+        let json = serde_json::to_string(&out).unwrap();
+        let back: OccupancyGrid = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, out);
+        assert!(json.contains("\"seq\":7"));
+    }
+
+    #[test]
+    fn json_mirrors_nav_msgs() {
+        let text = r#"{"header":{"frame_id":"map","stamp":{"secs":1,"nsecs":2}},
+            "info":{"map_load_time":{"secs":0,"nsecs":0},"resolution":0.05,"width":2,"height":1,
+            "origin":{"position":{"x":-1.5,"y":2.25,"z":0.0},"orientation":{"x":0.0,"y":0.0,"z":0.0,"w":1.0}}},
+            "data":[-1,100]}"#;
+        let g: OccupancyGrid = serde_json::from_str(text).unwrap();
+        g.validate(&DecodeLimits::default()).unwrap();
+        assert_eq!(g.info.origin.position.y, 2.25);
+        let v: serde_json::Value = serde_json::to_value(&g).unwrap();
+        let orig: serde_json::Value = serde_json::from_str(text).unwrap();
+        assert_eq!(v, orig);
+        // Minimal form: no header, no orientation.
+        let g: OccupancyGrid = serde_json::from_str(
+            r#"{"info":{"resolution":0.1,"width":1,"height":1,"origin":{"position":{"x":0,"y":0}}},"data":[0]}"#,
+        )
+        .unwrap();
+        assert_eq!(g.info.origin.orientation.w, 1.0);
+        // Out of int8 range is a serde error, not a panic.
+        assert!(serde_json::from_str::<OccupancyGrid>(
+            r#"{"info":{"resolution":0.1,"width":1,"height":1},"data":[300]}"#
+        )
+        .is_err());
+    }
+
+    #[test]
+    fn validation_names_the_problem() {
+        let lim = DecodeLimits::default();
+        assert!(matches!(
+            grid(2, 2, vec![0; 3]).validate(&lim),
+            Err(MapIoError::GridLength { len: 3, .. })
+        ));
+        assert!(matches!(
+            grid(2, 1, vec![0, -2]).validate(&lim),
+            Err(MapIoError::GridValue {
+                index: 1,
+                value: -2
+            })
+        ));
+        assert!(matches!(
+            grid(2, 1, vec![0, 101]).validate(&lim),
+            Err(MapIoError::GridValue { index: 1, .. })
+        ));
+        let mut g = grid(1, 1, vec![0]);
+        g.info.resolution = f64::NAN;
+        assert!(matches!(g.validate(&lim), Err(MapIoError::NotPositive { .. })));
+        g.info.resolution = -0.05;
+        assert!(matches!(g.validate(&lim), Err(MapIoError::NotPositive { .. })));
+        g.info.resolution = 0.05;
+        g.info.origin.position.x = f64::INFINITY;
+        assert!(matches!(g.validate(&lim), Err(MapIoError::NotFinite { .. })));
+        assert!(matches!(
+            grid(0, 0, vec![]).validate(&lim),
+            Err(MapIoError::ZeroSize { .. })
+        ));
+        let small = DecodeLimits { max_pixels: 3 };
+        assert!(matches!(
+            grid(2, 2, vec![0; 4]).validate(&small),
+            Err(MapIoError::TooLarge { .. })
+        ));
+        let bad_t = Thresholds {
+            occupied: 0.1,
+            free: 0.5,
+            convention: Convention::Auto,
+        };
+        assert!(matches!(bad_t.validate(), Err(MapIoError::OutOfRange { .. })));
+        let nan_t = Thresholds {
+            occupied: f64::NAN,
+            ..Default::default()
+        };
+        assert!(nan_t.validate().is_err());
+    }
+
+    #[test]
+    fn mismatched_prediction_sizes_are_errors() {
+        let g = grid(2, 2, vec![0; 4]);
+        let pred = ClassMap::filled(2, 3, Class::Free);
+        assert!(matches!(
+            classes_to_grid(&g, &pred, &[false; 4], None, &ToGridOptions::default()),
+            Err(MapIoError::SizeMismatch { .. })
+        ));
+        let pred = ClassMap::filled(2, 2, Class::Free);
+        assert!(matches!(
+            classes_to_grid(&g, &pred, &[false; 3], None, &ToGridOptions::default()),
+            Err(MapIoError::LengthMismatch { .. })
+        ));
+        assert!(matches!(
+            classes_to_grid(&g, &pred, &[false; 4], Some(&[true; 5]), &ToGridOptions::default()),
+            Err(MapIoError::LengthMismatch { .. })
+        ));
+    }
+
+    #[test]
+    fn values_grid_is_normalised_and_flipped() {
+        let g = grid(2, 2, vec![0; 4]);
+        // Image row 0 = [0, 1], row 1 = [2, 4].
+        let out = values_to_grid(&g, &[0.0, 1.0, 2.0, 4.0]).unwrap();
+        assert_eq!(out.data, vec![50, 100, 0, 25]);
+        assert_eq!(values_to_grid(&g, &[3.0; 4]).unwrap().data, vec![0; 4]);
+        assert!(values_to_grid(&g, &[0.0, f32::NAN, 0.0, 0.0]).is_err());
+        let q = Quaternion::from_yaw(1.2);
+        assert!((q.yaw() - 1.2).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,252 @@
+//! The ViT-MAE configuration, read from a Hugging Face `config.json` so that the hub checkpoints,
+//! our own trained maps model and random benchmark weights all go through one code path.
+
+use super::error::{ModelError, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+fn default_eps() -> f64 {
+    1e-12
+}
+fn default_true() -> bool {
+    true
+}
+fn default_mask_ratio() -> f64 {
+    0.75
+}
+fn default_act() -> String {
+    "gelu".to_string()
+}
+fn default_channels() -> usize {
+    3
+}
+
+/// Field names are the Hugging Face ones, so a `config.json` from the hub deserialises as is;
+/// unknown fields (architectures, torch_dtype, ...) are ignored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MaeConfig {
+    pub hidden_size: usize,
+    pub num_hidden_layers: usize,
+    pub num_attention_heads: usize,
+    pub intermediate_size: usize,
+    pub decoder_hidden_size: usize,
+    pub decoder_num_hidden_layers: usize,
+    pub decoder_num_attention_heads: usize,
+    pub decoder_intermediate_size: usize,
+    pub patch_size: usize,
+    pub image_size: usize,
+    #[serde(default = "default_channels")]
+    pub num_channels: usize,
+    #[serde(default = "default_eps")]
+    pub layer_norm_eps: f64,
+    #[serde(default = "default_act")]
+    pub hidden_act: String,
+    #[serde(default = "default_true")]
+    pub qkv_bias: bool,
+    #[serde(default)]
+    pub norm_pix_loss: bool,
+    #[serde(default = "default_mask_ratio")]
+    pub mask_ratio: f64,
+}
+
+impl MaeConfig {
+    /// `facebook/vit-mae-base`.
+    pub fn vit_base() -> Self {
+        Self::vit(768, 12, 12, 3072)
+    }
+
+    /// `facebook/vit-mae-large`, the paper's model.
+    pub fn vit_large() -> Self {
+        Self::vit(1024, 24, 16, 4096)
+    }
+
+    fn vit(hidden: usize, layers: usize, heads: usize, mlp: usize) -> Self {
+        MaeConfig {
+            hidden_size: hidden,
+            num_hidden_layers: layers,
+            num_attention_heads: heads,
+            intermediate_size: mlp,
+            decoder_hidden_size: 512,
+            decoder_num_hidden_layers: 8,
+            decoder_num_attention_heads: 16,
+            decoder_intermediate_size: 2048,
+            patch_size: 16,
+            image_size: 224,
+            num_channels: 3,
+            layer_norm_eps: 1e-12,
+            hidden_act: "gelu".into(),
+            qkv_bias: true,
+            norm_pix_loss: false,
+            mask_ratio: 0.75,
+        }
+    }
+
+    /// The small map model the project ships: the size of the serving comparison in issue 3
+    /// (encoder 192 wide, 6 layers, 3 heads; decoder 128 wide, 2 layers), fast on a laptop CPU.
+    pub fn small_map() -> Self {
+        MaeConfig {
+            hidden_size: 192,
+            num_hidden_layers: 6,
+            num_attention_heads: 3,
+            intermediate_size: 768,
+            decoder_hidden_size: 128,
+            decoder_num_hidden_layers: 2,
+            decoder_num_attention_heads: 4,
+            decoder_intermediate_size: 512,
+            ..Self::vit_base()
+        }
+    }
+
+    /// A minute model for tests: 32 px images, 8 px patches.
+    pub fn tiny_test() -> Self {
+        MaeConfig {
+            hidden_size: 64,
+            num_hidden_layers: 2,
+            num_attention_heads: 4,
+            intermediate_size: 128,
+            decoder_hidden_size: 32,
+            decoder_num_hidden_layers: 2,
+            decoder_num_attention_heads: 4,
+            decoder_intermediate_size: 64,
+            patch_size: 8,
+            image_size: 32,
+            ..Self::vit_base()
+        }
+    }
+
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let cfg: MaeConfig = serde_json::from_str(&text).map_err(|e| ModelError::Config {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        cfg.validate().map_err(|message| ModelError::Config {
+            path: path.to_path_buf(),
+            message,
+        })?;
+        Ok(cfg)
+    }
+
+    /// Checks what the forward pass relies on, so that a bad config fails at load, not mid-request.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let nonzero = [
+            ("hidden_size", self.hidden_size),
+            ("num_attention_heads", self.num_attention_heads),
+            ("intermediate_size", self.intermediate_size),
+            ("decoder_hidden_size", self.decoder_hidden_size),
+            ("decoder_num_attention_heads", self.decoder_num_attention_heads),
+            ("decoder_intermediate_size", self.decoder_intermediate_size),
+            ("patch_size", self.patch_size),
+            ("image_size", self.image_size),
+            ("num_channels", self.num_channels),
+        ];
+        for (name, v) in nonzero {
+            if v == 0 {
+                return Err(format!("{name} must be positive"));
+            }
+        }
+        if self.hidden_size % self.num_attention_heads != 0 {
+            return Err("hidden_size must be divisible by num_attention_heads".into());
+        }
+        if self.decoder_hidden_size % self.decoder_num_attention_heads != 0 {
+            return Err(
+                "decoder_hidden_size must be divisible by decoder_num_attention_heads".into(),
+            );
+        }
+        if self.hidden_size % 4 != 0 || self.decoder_hidden_size % 4 != 0 {
+            return Err("hidden sizes must be divisible by 4 (2-D sin-cos positions)".into());
+        }
+        if self.image_size % self.patch_size != 0 {
+            return Err("image_size must be a multiple of patch_size".into());
+        }
+        if self.hidden_act != "gelu" {
+            return Err(format!(
+                "hidden_act `{}` is not supported (only the exact-erf `gelu`)",
+                self.hidden_act
+            ));
+        }
+        if !(self.layer_norm_eps.is_finite() && self.layer_norm_eps > 0.0) {
+            return Err("layer_norm_eps must be positive".into());
+        }
+        Ok(())
+    }
+
+    /// Patches per side.
+    pub fn grid(&self) -> usize {
+        self.image_size / self.patch_size
+    }
+
+    pub fn num_patches(&self) -> usize {
+        self.grid() * self.grid()
+    }
+
+    /// Length of one patch vector: p * p * C.
+    pub fn patch_dim(&self) -> usize {
+        self.patch_size * self.patch_size * self.num_channels
+    }
+
+    /// Total parameter count, for `/info` and the model card.
+    pub fn parameter_count(&self) -> usize {
+        let block = |d: usize, f: usize| 4 * (d * d + d) + 2 * d * f + f + d + 4 * d;
+        let (d, dd) = (self.hidden_size, self.decoder_hidden_size);
+        let l1 = self.num_patches() + 1;
+        let enc = d * self.num_channels * self.patch_size * self.patch_size
+            + d
+            + d
+            + l1 * d
+            + self.num_hidden_layers * block(d, self.intermediate_size)
+            + 2 * d;
+        let dec = dd * d
+            + dd
+            + dd
+            + l1 * dd
+            + self.decoder_num_hidden_layers * block(dd, self.decoder_intermediate_size)
+            + 2 * dd
+            + self.patch_dim() * dd
+            + self.patch_dim();
+        enc + dec
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parameter_counts_match_the_hub_models() {
+        // mae-spec: 111.91 M for base, 329.54 M for large.
+        let base = MaeConfig::vit_base().parameter_count() as f64 / 1e6;
+        let large = MaeConfig::vit_large().parameter_count() as f64 / 1e6;
+        assert!((base - 111.91).abs() < 0.01, "base {base}");
+        assert!((large - 329.54).abs() < 0.01, "large {large}");
+    }
+
+    #[test]
+    fn validation_rejects_bad_shapes() {
+        let mut c = MaeConfig::tiny_test();
+        assert!(c.validate().is_ok());
+        c.num_attention_heads = 5;
+        assert!(c.validate().unwrap_err().contains("divisible"));
+        let mut c = MaeConfig::tiny_test();
+        c.hidden_act = "relu".into();
+        assert!(c.validate().is_err());
+        let mut c = MaeConfig::tiny_test();
+        c.image_size = 30;
+        assert!(c.validate().is_err());
+    }
+
+    #[test]
+    fn hub_config_json_parses() {
+        let text = r#"{"architectures":["ViTMAEForPreTraining"],"attention_probs_dropout_prob":0.0,
+          "decoder_hidden_size":512,"decoder_intermediate_size":2048,"decoder_num_attention_heads":16,
+          "decoder_num_hidden_layers":8,"hidden_act":"gelu","hidden_dropout_prob":0.0,"hidden_size":1024,
+          "image_size":224,"initializer_range":0.02,"intermediate_size":4096,"layer_norm_eps":1e-12,
+          "mask_ratio":0.75,"model_type":"vit_mae","norm_pix_loss":false,"num_attention_heads":16,
+          "num_channels":3,"num_hidden_layers":24,"patch_size":16,"qkv_bias":true,"torch_dtype":"float32"}"#;
+        let c: MaeConfig = serde_json::from_str(text).unwrap();
+        assert_eq!(c, MaeConfig::vit_large());
+    }
+}

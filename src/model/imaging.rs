@@ -1,0 +1,128 @@
+//! RGB8 images to and from the model's tensors: ImageNet normalisation, and the (p, p, c)
+//! patch-vector layout of MAE's logits (channel fastest, NOT the conv weight's (c, p, p)).
+
+use super::error::{ModelError, Result};
+use candle_core::{Device, Tensor};
+use image::RgbImage;
+
+pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+pub const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
+
+/// Normalised (C, H, W) values of one image, `(rgb / 255 - mean) / std`.
+pub fn normalise(img: &RgbImage) -> Vec<f32> {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let mut out = vec![0f32; 3 * w * h];
+    for (i, p) in img.pixels().enumerate() {
+        for c in 0..3 {
+            out[c * w * h + i] = (p.0[c] as f32 / 255.0 - IMAGENET_MEAN[c]) / IMAGENET_STD[c];
+        }
+    }
+    out
+}
+
+/// A batch of equally sized images as a (B, 3, H, W) normalised tensor.
+pub fn images_to_tensor(imgs: &[&RgbImage], device: &Device) -> Result<Tensor> {
+    let first = imgs
+        .first()
+        .ok_or_else(|| ModelError::Invalid("empty image batch".into()))?;
+    let (w, h) = (first.width() as usize, first.height() as usize);
+    let mut data = Vec::with_capacity(imgs.len() * 3 * w * h);
+    for img in imgs {
+        if img.width() as usize != w || img.height() as usize != h {
+            return Err(ModelError::Invalid("images in a batch must share one size".into()));
+        }
+        data.extend(normalise(img));
+    }
+    Ok(Tensor::from_vec(data, (imgs.len(), 3, h, w), device)?)
+}
+
+/// (B, C, H, W) -> (B, L, p*p*C) in the logits' (i, j, c) layout.
+pub fn patchify(x: &Tensor, p: usize) -> Result<Tensor> {
+    let (b, c, h, w) = x.dims4()?;
+    if h % p != 0 || w % p != 0 {
+        return Err(ModelError::Invalid(format!("image {h}x{w} is not a multiple of patch {p}")));
+    }
+    let (gh, gw) = (h / p, w / p);
+    Ok(x.reshape((b, c, gh, p, gw, p))?
+        .permute((0, 2, 4, 3, 5, 1))?
+        .contiguous()?
+        .reshape((b, gh * gw, p * p * c))?)
+}
+
+/// (B, L, p*p*C) -> (B, C, H, W), for a square grid of `grid` patches per side.
+pub fn unpatchify(x: &Tensor, p: usize, grid: usize, channels: usize) -> Result<Tensor> {
+    let (b, l, n) = x.dims3()?;
+    if l != grid * grid || n != p * p * channels {
+        return Err(ModelError::Invalid(format!(
+            "logits of shape ({b}, {l}, {n}) do not fit a {grid}x{grid} grid of {p} px patches"
+        )));
+    }
+    Ok(x.reshape((b, grid, grid, p, p, channels))?
+        .permute((0, 5, 1, 3, 2, 4))?
+        .contiguous()?
+        .reshape((b, channels, grid * p, grid * p))?)
+}
+
+/// De-normalised values in [0, 1] (clamped), still as (B, C, H, W) f32: the float output the
+/// uncertainty statistics are computed on.
+pub fn denormalise_unit(x: &Tensor) -> Result<Tensor> {
+    let dev = x.device();
+    let mean = Tensor::new(&IMAGENET_MEAN, dev)?.reshape((1, 3, 1, 1))?;
+    let std = Tensor::new(&IMAGENET_STD, dev)?.reshape((1, 3, 1, 1))?;
+    Ok(x.broadcast_mul(&std)?.broadcast_add(&mean)?.clamp(0f32, 1f32)?)
+}
+
+/// Unit-range (C, H, W) values to an RGB8 image, rounding to nearest (the MAE demo truncates;
+/// rounding keeps a perfect prediction bit-exact).
+pub fn unit_chw_to_rgb(data: &[f32], w: usize, h: usize) -> RgbImage {
+    let mut img = RgbImage::new(w as u32, h as u32);
+    for (i, p) in img.pixels_mut().enumerate() {
+        for c in 0..3 {
+            p.0[c] = (data[c * w * h + i] * 255.0).round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    img
+}
+
+/// Per-patch logits of a batch to RGB8 images.
+pub fn logits_to_images(logits: &Tensor, p: usize, grid: usize) -> Result<Vec<RgbImage>> {
+    let img = denormalise_unit(&unpatchify(logits, p, grid, 3)?)?;
+    let (b, _, h, w) = img.dims4()?;
+    let data = img.flatten_all()?.to_vec1::<f32>()?;
+    let per = 3 * h * w;
+    Ok((0..b)
+        .map(|i| unit_chw_to_rgb(&data[i * per..(i + 1) * per], w, h))
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn patchify_uses_row_col_channel_layout_and_round_trips() {
+        // 1 image, 3 channels, 4x4, patch 2: value encodes (c, y, x).
+        let data: Vec<f32> = (0..3 * 16).map(|i| i as f32).collect();
+        let x = Tensor::from_vec(data.clone(), (1, 3, 4, 4), &Device::Cpu).unwrap();
+        let p = patchify(&x, 2).unwrap();
+        assert_eq!(p.dims(), &[1, 4, 12]);
+        let v = p.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        // patch 1 = row 0, col 1 -> pixels x in 2..4, y in 0..2; element (i=0, j=1, c=2)
+        let idx = 12 + (0 * 2 + 1) * 3 + 2;
+        assert_eq!(v[idx], (2 * 16 + 0 * 4 + 3) as f32);
+        let back = unpatchify(&p, 2, 2, 3).unwrap();
+        assert_eq!(back.flatten_all().unwrap().to_vec1::<f32>().unwrap(), data);
+    }
+
+    #[test]
+    fn normalise_then_denormalise_is_exact_on_rgb8() {
+        let mut img = RgbImage::new(3, 2);
+        for (i, p) in img.pixels_mut().enumerate() {
+            *p = image::Rgb([i as u8 * 40, 255 - i as u8 * 30, 7 * i as u8]);
+        }
+        let t = images_to_tensor(&[&img], &Device::Cpu).unwrap();
+        let u = denormalise_unit(&t).unwrap();
+        let data = u.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        assert_eq!(unit_chw_to_rgb(&data, 3, 2), img);
+    }
+}

@@ -1,0 +1,15 @@
+//! The masked-autoencoder core: Hugging Face ViT-MAE checkpoints on candle, with an explicit
+//! visible-patch set per image. Knows nothing of HTTP or planning.
+
+pub mod config;
+pub mod error;
+pub mod gelu;
+pub mod imaging;
+pub mod layers;
+pub mod mae;
+pub mod weights;
+
+pub use config::MaeConfig;
+pub use error::ModelError;
+pub use layers::Mode;
+pub use mae::{Latent, Mae, NoiseOutput};

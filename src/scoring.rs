@@ -1,0 +1,865 @@
+//! Evaluation metrics: label agreement (IoU, mIoU, pixel accuracy), image agreement (MSE, PSNR,
+//! SSIM), and the sample summaries (mean, std, median, IQR) that experiment tables print.
+//!
+//! Why this module states every formula: the paper's MSE column cannot be reproduced from its own
+//! PSNR column (see robotics-anchors §1.3), so ours must say exactly which scale, which region and
+//! which averaging it uses. Every metric can be restricted to a *region* — a per-pixel boolean
+//! mask, usually the masked (predicted) patches — because whole-image numbers are inflated by the
+//! pasted-back visible pixels, which are exact copies of the input.
+//!
+//! Conventions shared by all functions:
+//! - A region is a `&[bool]` of `width * height` entries, row-major like [`ClassMap`]; `true`
+//!   marks a pixel that counts. `None` means the whole image.
+//! - Images are 8-bit RGB on the 0..255 scale; nothing is rescaled to 0..1.
+//! - Bad input (mismatched sizes, empty regions, images too small for the SSIM window) gives a
+//!   [`ScoringError`], never a panic.
+
+use std::collections::BTreeSet;
+
+use image::RgbImage;
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::grid::{Class, ClassMap, PatchGrid};
+
+/// PSNR reported when two images are identical (MSE = 0), and the ceiling for any PSNR: an
+/// infinite value would poison means over a test set, and no real prediction gets near 100 dB
+/// (MSE of 6.5e-6 on the 0..255 scale).
+pub const PSNR_CAP_DB: f64 = 100.0;
+/// Peak value of 8-bit images, the `data_range` of PSNR and SSIM.
+pub const DATA_RANGE: f64 = 255.0;
+/// Standard deviation of the SSIM Gaussian window (Wang et al. 2004).
+pub const SSIM_SIGMA: f64 = 1.5;
+/// Radius of the SSIM window: `int(3.5 * 1.5 + 0.5) = 5`, i.e. an 11x11 window, exactly as
+/// scikit-image derives it from `truncate = 3.5`.
+pub const SSIM_RADIUS: usize = 5;
+/// Side of the SSIM window and the smallest image side SSIM accepts (scikit-image refuses smaller
+/// images too).
+pub const SSIM_WIN: usize = 2 * SSIM_RADIUS + 1;
+/// SSIM luminance constant `(K1 * L)^2` with `K1 = 0.01`, `L = 255`.
+pub const SSIM_C1: f64 = (0.01 * DATA_RANGE) * (0.01 * DATA_RANGE);
+/// SSIM contrast constant `(K2 * L)^2` with `K2 = 0.03`, `L = 255`.
+pub const SSIM_C2: f64 = (0.03 * DATA_RANGE) * (0.03 * DATA_RANGE);
+
+/// Why a metric could not be computed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ScoringError {
+    #[error("size mismatch: prediction is {pred_w}x{pred_h}, truth is {truth_w}x{truth_h}")]
+    SizeMismatch {
+        pred_w: usize,
+        pred_h: usize,
+        truth_w: usize,
+        truth_h: usize,
+    },
+    #[error("length mismatch: prediction has {pred} labels, truth has {truth}")]
+    LengthMismatch { pred: usize, truth: usize },
+    #[error("class map claims {width}x{height} but holds {len} labels")]
+    MalformedMap {
+        width: usize,
+        height: usize,
+        len: usize,
+    },
+    #[error("region mask has {got} entries but the image has {expected} pixels")]
+    RegionSize { got: usize, expected: usize },
+    #[error("region selects no pixels; a metric over nothing is undefined")]
+    EmptyRegion,
+    #[error("image is {width}x{height}; SSIM needs both sides >= {min} (its window)")]
+    TooSmallForSsim {
+        width: usize,
+        height: usize,
+        min: usize,
+    },
+    #[error("patch {index} is outside the {len}-patch grid")]
+    PatchOutOfRange { index: usize, len: usize },
+    #[error("no values to summarize")]
+    EmptySample,
+    #[error("value #{index} is not finite ({value})")]
+    NonFinite { index: usize, value: f64 },
+}
+
+/// The pixel region covered by a set of patches, for scoring only the predicted patches.
+pub fn patch_region<I>(grid: &PatchGrid, patches: I) -> Result<Vec<bool>, ScoringError>
+where
+    I: IntoIterator<Item = usize>,
+{
+    let width = grid.cols * grid.patch;
+    let height = grid.rows * grid.patch;
+    let mut region = vec![false; width * height];
+    let chosen: BTreeSet<usize> = patches.into_iter().collect();
+    for &index in &chosen {
+        if index >= grid.len() {
+            return Err(ScoringError::PatchOutOfRange {
+                index,
+                len: grid.len(),
+            });
+        }
+        let (row, col) = grid.row_col(index);
+        for y in row * grid.patch..(row + 1) * grid.patch {
+            let start = y * width + col * grid.patch;
+            region[start..start + grid.patch].fill(true);
+        }
+    }
+    Ok(region)
+}
+
+fn check_region(region: Option<&[bool]>, pixels: usize) -> Result<usize, ScoringError> {
+    match region {
+        None if pixels == 0 => Err(ScoringError::EmptyRegion),
+        None => Ok(pixels),
+        Some(r) if r.len() != pixels => Err(ScoringError::RegionSize {
+            got: r.len(),
+            expected: pixels,
+        }),
+        Some(r) => match r.iter().filter(|&&b| b).count() {
+            0 => Err(ScoringError::EmptyRegion),
+            n => Ok(n),
+        },
+    }
+}
+
+fn in_region(region: Option<&[bool]>, i: usize) -> bool {
+    region.is_none_or(|r| r.get(i).copied().unwrap_or(false))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Label metrics
+// ---------------------------------------------------------------------------------------------
+
+/// Agreement between a predicted and a true class map over one region.
+///
+/// Formulas, with `C[t][p]` the number of region pixels of true class `t` predicted as `p`:
+/// - `IoU_c = C[c][c] / (sum_p C[c][p] + sum_t C[t][c] - C[c][c])`, defined only when that union
+///   is non-empty (the class occurs in the truth or the prediction); otherwise `None`.
+/// - `mIoU = mean of the defined IoU_c` — absent classes are skipped, not counted as 0 or 1, so a
+///   region that is all free space is not rewarded for "predicting" no walls.
+/// - `pixel_accuracy = sum_c C[c][c] / pixels`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LabelScores {
+    /// IoU per class in [`Class::ALL`] order; `None` where the class is in neither map.
+    pub iou: [Option<f64>; 3],
+    pub miou: f64,
+    pub pixel_accuracy: f64,
+    /// Pixels scored (the region's size).
+    pub pixels: usize,
+    /// `confusion[truth][pred]` pixel counts, kept so that dataset-level IoU can be computed from
+    /// summed counts rather than by averaging per-map ratios.
+    pub confusion: [[u64; 3]; 3],
+}
+
+impl LabelScores {
+    /// Scores from a confusion matrix (`confusion[truth][pred]`), e.g. one summed over a dataset.
+    pub fn from_confusion(confusion: [[u64; 3]; 3]) -> Result<Self, ScoringError> {
+        let total: u64 = confusion.iter().flatten().sum();
+        if total == 0 {
+            return Err(ScoringError::EmptyRegion);
+        }
+        let mut iou = [None; 3];
+        let mut correct = 0u64;
+        for c in 0..3 {
+            let tp = confusion[c][c];
+            let truth_c: u64 = confusion[c].iter().sum();
+            let pred_c: u64 = confusion.iter().map(|row| row[c]).sum();
+            let union = truth_c + pred_c - tp;
+            if union > 0 {
+                iou[c] = Some(tp as f64 / union as f64);
+            }
+            correct += tp;
+        }
+        let defined: Vec<f64> = iou.iter().flatten().copied().collect();
+        // total > 0 means some truth class has a non-empty union, so `defined` is not empty.
+        let miou = defined.iter().sum::<f64>() / defined.len().max(1) as f64;
+        Ok(LabelScores {
+            iou,
+            miou,
+            pixel_accuracy: correct as f64 / total as f64,
+            pixels: total as usize,
+            confusion,
+        })
+    }
+}
+
+/// [`LabelScores`] of two class maps of the same size, over `region` or the whole map.
+pub fn label_scores(
+    pred: &ClassMap,
+    truth: &ClassMap,
+    region: Option<&[bool]>,
+) -> Result<LabelScores, ScoringError> {
+    for m in [pred, truth] {
+        if m.data.len() != m.width * m.height {
+            return Err(ScoringError::MalformedMap {
+                width: m.width,
+                height: m.height,
+                len: m.data.len(),
+            });
+        }
+    }
+    if (pred.width, pred.height) != (truth.width, truth.height) {
+        return Err(ScoringError::SizeMismatch {
+            pred_w: pred.width,
+            pred_h: pred.height,
+            truth_w: truth.width,
+            truth_h: truth.height,
+        });
+    }
+    label_scores_slices(&pred.data, &truth.data, region)
+}
+
+/// [`LabelScores`] of two label slices of equal length (any shape, same pixel order).
+pub fn label_scores_slices(
+    pred: &[Class],
+    truth: &[Class],
+    region: Option<&[bool]>,
+) -> Result<LabelScores, ScoringError> {
+    if pred.len() != truth.len() {
+        return Err(ScoringError::LengthMismatch {
+            pred: pred.len(),
+            truth: truth.len(),
+        });
+    }
+    check_region(region, pred.len())?;
+    let mut confusion = [[0u64; 3]; 3];
+    for (i, (&p, &t)) in pred.iter().zip(truth).enumerate() {
+        if in_region(region, i) {
+            confusion[t as usize][p as usize] += 1;
+        }
+    }
+    LabelScores::from_confusion(confusion)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Image metrics
+// ---------------------------------------------------------------------------------------------
+
+fn check_images(a: &RgbImage, b: &RgbImage) -> Result<(usize, usize), ScoringError> {
+    if a.dimensions() != b.dimensions() {
+        return Err(ScoringError::SizeMismatch {
+            pred_w: a.width() as usize,
+            pred_h: a.height() as usize,
+            truth_w: b.width() as usize,
+            truth_h: b.height() as usize,
+        });
+    }
+    Ok((a.width() as usize, a.height() as usize))
+}
+
+/// Mean squared error on the 0..255 scale, averaged over region pixels *and* the 3 channels:
+/// `MSE = sum_{p in region, c in RGB} (a[p,c] - b[p,c])^2 / (3 * |region|)`.
+///
+/// This equals `skimage.metrics.mean_squared_error` on the uint8 arrays for the whole image.
+pub fn mse(a: &RgbImage, b: &RgbImage, region: Option<&[bool]>) -> Result<f64, ScoringError> {
+    let (w, h) = check_images(a, b)?;
+    let n = check_region(region, w * h)?;
+    // Integer sums are exact (at most 3 * 255^2 per pixel), so the result is correctly rounded.
+    let mut sum = 0u64;
+    for (i, (pa, pb)) in a.pixels().zip(b.pixels()).enumerate() {
+        if in_region(region, i) {
+            for c in 0..3 {
+                let d = pa.0[c] as i64 - pb.0[c] as i64;
+                sum += (d * d) as u64;
+            }
+        }
+    }
+    Ok(sum as f64 / (3 * n) as f64)
+}
+
+/// `PSNR = 10 log10(255^2 / MSE)` in dB, capped at [`PSNR_CAP_DB`], which is also the value for
+/// MSE = 0. A negative or NaN MSE (which [`mse`] never produces) gives NaN rather than a number
+/// that could pass for a score.
+pub fn psnr_from_mse(mse: f64) -> f64 {
+    if mse == 0.0 {
+        return PSNR_CAP_DB;
+    }
+    if mse.is_nan() || mse < 0.0 {
+        return f64::NAN;
+    }
+    (10.0 * (DATA_RANGE * DATA_RANGE / mse).log10()).min(PSNR_CAP_DB)
+}
+
+/// PSNR (see [`psnr_from_mse`]) of two images over `region` or the whole image.
+pub fn psnr(a: &RgbImage, b: &RgbImage, region: Option<&[bool]>) -> Result<f64, ScoringError> {
+    mse(a, b, region).map(psnr_from_mse)
+}
+
+/// The SSIM value of every pixel, per channel, as scikit-image's
+/// `structural_similarity(a, b, gaussian_weights=True, sigma=1.5, use_sample_covariance=False,
+/// data_range=255, channel_axis=-1, full=True)` computes it.
+///
+/// Per channel, with `G` the normalised 11x11 Gaussian (sigma 1.5, taps `exp(-x^2 / 4.5)` for
+/// `x = -5..=5`, applied separably, rows then columns) and reflect padding at the borders
+/// (`d c b a | a b c d`, scipy's `mode='reflect'`):
+/// `ux = G*a`, `uy = G*b`, `vx = G*(a a) - ux^2`, `vy = G*(b b) - uy^2`, `vxy = G*(a b) - ux uy`
+/// (population covariance), and
+/// `S = (2 ux uy + C1)(2 vxy + C2) / ((ux^2 + uy^2 + C1)(vx + vy + C2))`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SsimMap {
+    pub width: usize,
+    pub height: usize,
+    /// `channels[c][y * width + x]`, c in R, G, B order.
+    pub channels: [Vec<f64>; 3],
+}
+
+impl SsimMap {
+    /// The whole-image SSIM exactly as scikit-image reports it: per channel, the mean of `S` over
+    /// the pixels at least [`SSIM_RADIUS`] from every border (the border strip, where the window
+    /// hangs over reflected pixels, is cropped away), then the mean over the 3 channels.
+    pub fn mean_valid(&self) -> f64 {
+        let r = SSIM_RADIUS;
+        let mut total = 0.0;
+        for ch in &self.channels {
+            let mut sum = 0.0;
+            let mut n = 0usize;
+            for y in r..self.height.saturating_sub(r) {
+                for x in r..self.width.saturating_sub(r) {
+                    sum += ch[y * self.width + x];
+                    n += 1;
+                }
+            }
+            total += sum / n.max(1) as f64;
+        }
+        total / 3.0
+    }
+
+    /// SSIM over a region: per channel, the mean of `S` over *all* region pixels — border pixels
+    /// included, because the region of interest (the masked outer rings in the field-of-view
+    /// experiments) often lies at the border and cropping would drop a third of it — then the
+    /// mean over the 3 channels. Hence `mean_over(all-true)` differs slightly from
+    /// [`SsimMap::mean_valid`].
+    pub fn mean_over(&self, region: &[bool]) -> Result<f64, ScoringError> {
+        let n = check_region(Some(region), self.width * self.height)?;
+        let mut total = 0.0;
+        for ch in &self.channels {
+            let sum: f64 = ch
+                .iter()
+                .zip(region)
+                .filter(|(_, &keep)| keep)
+                .map(|(v, _)| v)
+                .sum();
+            total += sum / n as f64;
+        }
+        Ok(total / 3.0)
+    }
+
+    /// The channel-averaged SSIM of every pixel, for error heat maps.
+    pub fn channel_mean(&self) -> Vec<f64> {
+        (0..self.width * self.height)
+            .map(|i| self.channels.iter().map(|c| c[i]).sum::<f64>() / 3.0)
+            .collect()
+    }
+}
+
+/// scipy's `reflect` boundary: the signal mirrored about its edges, including the edge sample
+/// (`d c b a | a b c d | d c b a`), periodic with period `2n` for offsets beyond one length.
+fn reflect(i: isize, n: usize) -> usize {
+    let n = n as isize;
+    let period = 2 * n;
+    let m = i.rem_euclid(period);
+    (if m < n { m } else { period - 1 - m }) as usize
+}
+
+fn gaussian_taps() -> [f64; SSIM_WIN] {
+    let mut taps = [0.0; SSIM_WIN];
+    for (k, t) in taps.iter_mut().enumerate() {
+        let x = k as f64 - SSIM_RADIUS as f64;
+        *t = (-0.5 / (SSIM_SIGMA * SSIM_SIGMA) * x * x).exp();
+    }
+    let sum: f64 = taps.iter().sum();
+    taps.iter_mut().for_each(|t| *t /= sum);
+    taps
+}
+
+/// Separable Gaussian filter with reflect padding: along y (array axis 0) first, then x, the
+/// order scipy's `gaussian_filter` uses.
+fn gaussian_filter(src: &[f64], w: usize, h: usize, taps: &[f64; SSIM_WIN]) -> Vec<f64> {
+    let r = SSIM_RADIUS as isize;
+    let mut tmp = vec![0.0; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = 0.0;
+            for (k, t) in taps.iter().enumerate() {
+                let yy = reflect(y as isize + k as isize - r, h);
+                acc += t * src[yy * w + x];
+            }
+            tmp[y * w + x] = acc;
+        }
+    }
+    let mut out = vec![0.0; w * h];
+    for y in 0..h {
+        let row = &tmp[y * w..(y + 1) * w];
+        for x in 0..w {
+            let mut acc = 0.0;
+            for (k, t) in taps.iter().enumerate() {
+                acc += t * row[reflect(x as isize + k as isize - r, w)];
+            }
+            out[y * w + x] = acc;
+        }
+    }
+    out
+}
+
+/// The per-pixel SSIM maps of two RGB images (see [`SsimMap`] for the formula).
+pub fn ssim_map(a: &RgbImage, b: &RgbImage) -> Result<SsimMap, ScoringError> {
+    let (w, h) = check_images(a, b)?;
+    if w < SSIM_WIN || h < SSIM_WIN {
+        return Err(ScoringError::TooSmallForSsim {
+            width: w,
+            height: h,
+            min: SSIM_WIN,
+        });
+    }
+    let taps = gaussian_taps();
+    let channel = |c: usize| {
+        let x: Vec<f64> = a.pixels().map(|p| p.0[c] as f64).collect();
+        let y: Vec<f64> = b.pixels().map(|p| p.0[c] as f64).collect();
+        let prod = |u: &[f64], v: &[f64]| -> Vec<f64> { u.iter().zip(v).map(|(p, q)| p * q).collect() };
+        let ux = gaussian_filter(&x, w, h, &taps);
+        let uy = gaussian_filter(&y, w, h, &taps);
+        let uxx = gaussian_filter(&prod(&x, &x), w, h, &taps);
+        let uyy = gaussian_filter(&prod(&y, &y), w, h, &taps);
+        let uxy = gaussian_filter(&prod(&x, &y), w, h, &taps);
+        (0..w * h)
+            .map(|i| {
+                let vx = uxx[i] - ux[i] * ux[i];
+                let vy = uyy[i] - uy[i] * uy[i];
+                let vxy = uxy[i] - ux[i] * uy[i];
+                let a1 = 2.0 * ux[i] * uy[i] + SSIM_C1;
+                let a2 = 2.0 * vxy + SSIM_C2;
+                let b1 = ux[i] * ux[i] + uy[i] * uy[i] + SSIM_C1;
+                let b2 = vx + vy + SSIM_C2;
+                (a1 * a2) / (b1 * b2)
+            })
+            .collect::<Vec<f64>>()
+    };
+    Ok(SsimMap {
+        width: w,
+        height: h,
+        channels: [channel(0), channel(1), channel(2)],
+    })
+}
+
+/// SSIM of two RGB images: with `region = None`, scikit-image's whole-image value
+/// ([`SsimMap::mean_valid`]); with a region, the mean of the SSIM map over it
+/// ([`SsimMap::mean_over`]).
+pub fn ssim(a: &RgbImage, b: &RgbImage, region: Option<&[bool]>) -> Result<f64, ScoringError> {
+    let map = ssim_map(a, b)?;
+    match region {
+        None => Ok(map.mean_valid()),
+        Some(r) => map.mean_over(r),
+    }
+}
+
+/// MSE, PSNR and SSIM of one image pair over one region, as the experiment tables report them.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ImageScores {
+    pub mse: f64,
+    pub psnr: f64,
+    pub ssim: f64,
+    pub pixels: usize,
+}
+
+/// [`mse`], [`psnr`] and [`ssim`] of `pred` against `truth` over `region` or the whole image.
+pub fn image_scores(
+    pred: &RgbImage,
+    truth: &RgbImage,
+    region: Option<&[bool]>,
+) -> Result<ImageScores, ScoringError> {
+    let mse = mse(pred, truth, region)?;
+    let ssim = ssim(pred, truth, region)?;
+    let pixels = check_region(region, (pred.width() * pred.height()) as usize)?;
+    Ok(ImageScores {
+        mse,
+        psnr: psnr_from_mse(mse),
+        ssim,
+        pixels,
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sample summaries
+// ---------------------------------------------------------------------------------------------
+
+/// Summary statistics of one sample, e.g. a metric over the maps of a test set.
+///
+/// - `mean = sum x / n`; `std = sqrt(sum (x - mean)^2 / n)` (population, numpy's default
+///   `ddof=0`); `std_sample` divides by `n - 1` instead and is `None` for `n = 1`.
+/// - Quantiles use linear interpolation between order statistics (numpy's default `'linear'`,
+///   Hyndman–Fan type 7): the q-quantile of the sorted `x` sits at position `q (n - 1)`.
+///   `median` is q = 0.5, `q1`/`q3` are 0.25/0.75, and `iqr = q3 - q1`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub n: usize,
+    pub mean: f64,
+    pub std: f64,
+    pub std_sample: Option<f64>,
+    pub min: f64,
+    pub q1: f64,
+    pub median: f64,
+    pub q3: f64,
+    pub max: f64,
+    pub iqr: f64,
+}
+
+/// [`Summary`] of `values`; refuses an empty sample and non-finite values (a NaN would silently
+/// turn every statistic into NaN).
+pub fn summarize(values: &[f64]) -> Result<Summary, ScoringError> {
+    if values.is_empty() {
+        return Err(ScoringError::EmptySample);
+    }
+    if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(ScoringError::NonFinite { index, value });
+    }
+    let n = values.len();
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let ss: f64 = values.iter().map(|v| (v - mean) * (v - mean)).sum();
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let quantile = |q: f64| {
+        let pos = q * (n - 1) as f64;
+        let lo = pos.floor() as usize;
+        let hi = (lo + 1).min(n - 1);
+        let frac = pos - lo as f64;
+        sorted[lo] + frac * (sorted[hi] - sorted[lo])
+    };
+    let (q1, median, q3) = (quantile(0.25), quantile(0.5), quantile(0.75));
+    Ok(Summary {
+        n,
+        mean,
+        std: (ss / n as f64).sqrt(),
+        std_sample: (n > 1).then(|| (ss / (n - 1) as f64).sqrt()),
+        min: sorted[0],
+        q1,
+        median,
+        q3,
+        max: sorted[n - 1],
+        iqr: q3 - q1,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Class::{Free as F, Occupied as O, Outside as X};
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol
+    }
+
+    fn rel_close(a: f64, b: f64, rel: f64) -> bool {
+        (a - b).abs() <= rel * b.abs().max(f64::MIN_POSITIVE)
+    }
+
+    #[test]
+    fn iou_miou_and_accuracy_match_a_hand_computed_case() {
+        // truth: F F F O | X X ; pred: F F O O | F X
+        let truth = [F, F, F, O, X, X];
+        let pred = [F, F, O, O, F, X];
+        let s = label_scores_slices(&pred, &truth, None).unwrap();
+        // Free: tp 2, truth 3, pred 3 -> 2 / 4. Occupied: tp 1, truth 1, pred 2 -> 1 / 2.
+        // Outside: tp 1, truth 2, pred 1 -> 1 / 2.
+        assert_eq!(s.iou, [Some(0.5), Some(0.5), Some(0.5)]);
+        assert!(close(s.miou, 0.5, 1e-15));
+        assert!(close(s.pixel_accuracy, 4.0 / 6.0, 1e-15));
+        assert_eq!(s.pixels, 6);
+        assert_eq!(s.confusion[0], [2, 1, 0]);
+        assert_eq!(s.confusion[2], [1, 0, 1]);
+
+        // Uneven case: truth F F F F O O, pred F F F O O O.
+        // Free: tp 3, union 4 -> 0.75. Occupied: tp 2, union 3 -> 2/3. Outside absent.
+        let truth = [F, F, F, F, O, O];
+        let pred = [F, F, F, O, O, O];
+        let s = label_scores_slices(&pred, &truth, None).unwrap();
+        assert_eq!(s.iou[2], None, "a class in neither map has no IoU");
+        assert!(close(s.iou[0].unwrap(), 0.75, 1e-15));
+        assert!(close(s.iou[1].unwrap(), 2.0 / 3.0, 1e-15));
+        assert!(close(s.miou, (0.75 + 2.0 / 3.0) / 2.0, 1e-15));
+        assert!(close(s.pixel_accuracy, 5.0 / 6.0, 1e-15));
+    }
+
+    #[test]
+    fn predicted_only_class_counts_with_zero_iou() {
+        // Outside appears only in the prediction: union 1, tp 0 -> IoU 0, and it drags mIoU down.
+        let truth = [F, F, F, F];
+        let pred = [F, F, F, X];
+        let s = label_scores_slices(&pred, &truth, None).unwrap();
+        assert_eq!(s.iou, [Some(0.75), None, Some(0.0)]);
+        assert!(close(s.miou, 0.375, 1e-15));
+    }
+
+    #[test]
+    fn label_region_mask_is_respected() {
+        let truth = ClassMap {
+            width: 3,
+            height: 2,
+            data: vec![F, O, X, F, O, X],
+        };
+        let mut pred = truth.clone();
+        pred.set(2, 0, F); // error at (2, 0)
+        pred.set(1, 1, X); // error at (1, 1)
+        let whole = label_scores(&pred, &truth, None).unwrap();
+        assert!(close(whole.pixel_accuracy, 4.0 / 6.0, 1e-15));
+        // Region excludes both errors: perfect.
+        let region = [true, true, false, true, false, true];
+        let s = label_scores(&pred, &truth, Some(&region)).unwrap();
+        assert_eq!(s.pixels, 4);
+        assert!(close(s.miou, 1.0, 1e-15) && close(s.pixel_accuracy, 1.0, 1e-15));
+        // Region of just the two errors: accuracy 0; Free IoU 0/2 (truth at (0,0)? no: region
+        // holds (2,0) truth X pred F and (1,1) truth O pred X).
+        let region = [false, false, true, false, true, false];
+        let s = label_scores(&pred, &truth, Some(&region)).unwrap();
+        assert_eq!(s.pixels, 2);
+        assert_eq!(s.pixel_accuracy, 0.0);
+        assert_eq!(s.iou, [Some(0.0), Some(0.0), Some(0.0)]);
+    }
+
+    #[test]
+    fn bad_label_input_is_an_error() {
+        let a = ClassMap::filled(3, 2, F);
+        let b = ClassMap::filled(2, 3, F);
+        assert!(matches!(
+            label_scores(&a, &b, None),
+            Err(ScoringError::SizeMismatch { .. })
+        ));
+        assert_eq!(
+            label_scores(&a, &a, Some(&[true; 5])),
+            Err(ScoringError::RegionSize {
+                got: 5,
+                expected: 6
+            })
+        );
+        assert_eq!(
+            label_scores(&a, &a, Some(&[false; 6])),
+            Err(ScoringError::EmptyRegion)
+        );
+        let broken = ClassMap {
+            width: 3,
+            height: 2,
+            data: vec![F; 4],
+        };
+        assert!(matches!(
+            label_scores(&broken, &broken, None),
+            Err(ScoringError::MalformedMap { len: 4, .. })
+        ));
+        assert!(matches!(
+            label_scores_slices(&[F], &[F, F], None),
+            Err(ScoringError::LengthMismatch { pred: 1, truth: 2 })
+        ));
+    }
+
+    #[test]
+    fn psnr_of_known_mse() {
+        assert!(close(psnr_from_mse(255.0 * 255.0 / 100.0), 20.0, 1e-12));
+        assert!(close(psnr_from_mse(255.0 * 255.0), 0.0, 1e-12));
+        assert_eq!(psnr_from_mse(0.0), PSNR_CAP_DB);
+        assert_eq!(psnr_from_mse(1e-12), PSNR_CAP_DB, "capped, not 168 dB");
+        assert!(psnr_from_mse(-1.0).is_nan());
+
+        // 2x2 image, one channel of one pixel off by 10: MSE = 100 / 12.
+        let a = RgbImage::from_pixel(2, 2, image::Rgb([10, 20, 30]));
+        let mut b = a.clone();
+        b.put_pixel(1, 0, image::Rgb([20, 20, 30]));
+        let m = mse(&a, &b, None).unwrap();
+        assert!(close(m, 100.0 / 12.0, 1e-12));
+        let p = psnr(&a, &b, None).unwrap();
+        assert!(close(p, 10.0 * (255.0f64 * 255.0 * 12.0 / 100.0).log10(), 1e-12));
+        // Over the one differing pixel only: 100 / 3.
+        let region = [false, true, false, false];
+        assert!(close(mse(&a, &b, Some(&region)).unwrap(), 100.0 / 3.0, 1e-12));
+        let region = [true, false, true, true];
+        assert_eq!(mse(&a, &b, Some(&region)).unwrap(), 0.0);
+        assert_eq!(psnr(&a, &b, Some(&region)).unwrap(), PSNR_CAP_DB);
+    }
+
+    fn textured(w: u32, h: u32, salt: u32) -> RgbImage {
+        RgbImage::from_fn(w, h, |x, y| {
+            let v = (x * 37 + y * 91 + salt * 13) ^ (x * y + salt);
+            image::Rgb([(v % 251) as u8, ((v / 3) % 256) as u8, ((x * 8 + y * 5) % 256) as u8])
+        })
+    }
+
+    #[test]
+    fn ssim_of_identical_images_is_one_and_distortion_lowers_it() {
+        let a = textured(30, 20, 1);
+        assert!(close(ssim(&a, &a, None).unwrap(), 1.0, 1e-12));
+        let region: Vec<bool> = (0..600).map(|i| i % 7 == 0).collect();
+        assert!(close(ssim(&a, &a, Some(&region)).unwrap(), 1.0, 1e-12));
+        let flat = RgbImage::from_pixel(11, 11, image::Rgb([7, 7, 7]));
+        assert!(close(ssim(&flat, &flat, None).unwrap(), 1.0, 1e-12));
+
+        let b = textured(30, 20, 2);
+        let s_ab = ssim(&a, &b, None).unwrap();
+        let s_ba = ssim(&b, &a, None).unwrap();
+        assert!(s_ab < 0.9, "different textures scored {s_ab}");
+        assert!(close(s_ab, s_ba, 1e-12), "SSIM is symmetric");
+    }
+
+    #[test]
+    fn ssim_region_only_sees_region_pixels() {
+        let a = textured(24, 24, 3);
+        let mut b = a.clone();
+        // Corrupt the left half only.
+        for y in 0..24 {
+            for x in 0..12 {
+                b.put_pixel(x, y, image::Rgb([255, 0, 255]));
+            }
+        }
+        let map = ssim_map(&a, &b).unwrap();
+        // Right-most columns are beyond the window's reach (radius 5) of the corruption.
+        let far: Vec<bool> = (0..24 * 24).map(|i| i % 24 >= 18).collect();
+        assert!(close(map.mean_over(&far).unwrap(), 1.0, 1e-12));
+        let near: Vec<bool> = (0..24 * 24).map(|i| i % 24 < 12).collect();
+        assert!(map.mean_over(&near).unwrap() < 0.5);
+        // All-true region averages the border too, so it differs from the cropped mean.
+        let all = vec![true; 24 * 24];
+        let whole_mean: f64 = map.channel_mean().iter().sum::<f64>() / (24.0 * 24.0);
+        assert!(close(map.mean_over(&all).unwrap(), whole_mean, 1e-12));
+        assert!(!close(map.mean_valid(), whole_mean, 1e-6));
+    }
+
+    #[test]
+    fn ssim_rejects_small_or_mismatched_images() {
+        let a = RgbImage::new(10, 20);
+        assert_eq!(
+            ssim(&a, &a, None),
+            Err(ScoringError::TooSmallForSsim {
+                width: 10,
+                height: 20,
+                min: 11
+            })
+        );
+        let b = RgbImage::new(20, 10);
+        assert!(matches!(
+            ssim(&a, &b, None),
+            Err(ScoringError::SizeMismatch { .. })
+        ));
+        assert!(matches!(
+            mse(&a, &b, None),
+            Err(ScoringError::SizeMismatch { .. })
+        ));
+    }
+
+    #[test]
+    fn reflect_matches_scipy_reflect_mode() {
+        // scipy 'reflect': d c b a | a b c d | d c b a
+        let got: Vec<usize> = (-5..10).map(|i| reflect(i, 5)).collect();
+        assert_eq!(got, [4, 3, 2, 1, 0, 0, 1, 2, 3, 4, 4, 3, 2, 1, 0]);
+        assert_eq!(reflect(-3, 1), 0);
+        assert_eq!(reflect(7, 2), 0);
+        let taps = gaussian_taps();
+        assert!(close(taps.iter().sum::<f64>(), 1.0, 1e-15));
+        assert!(close(taps[5] / taps[4], (0.5f64 / 2.25).exp(), 1e-12));
+    }
+
+    fn fixture_dir() -> std::path::PathBuf {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/ssim")
+    }
+
+    fn load_rgb(name: &str) -> RgbImage {
+        let path = fixture_dir().join(name);
+        image::open(&path)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+            .to_rgb8()
+    }
+
+    fn load_region(name: &str) -> Vec<bool> {
+        let path = fixture_dir().join(name);
+        let img = image::open(&path)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+            .to_luma8();
+        img.pixels().map(|p| p.0[0] > 127).collect()
+    }
+
+    /// Golden values from `tests/fixtures/gen_ssim.py` (scikit-image 0.26). Both sides compute in
+    /// f64 with the same kernel and padding, so agreement is ~1e-15; 1e-6 is the contract.
+    #[test]
+    fn matches_scikit_image_golden_values() {
+        let text = std::fs::read_to_string(fixture_dir().join("expected.json")).unwrap();
+        let expected: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let cases = expected["cases"].as_object().unwrap();
+        assert!(cases.len() >= 3, "fixture lost cases");
+        let num = |case: &serde_json::Value, key: &str| {
+            case[key]
+                .as_f64()
+                .unwrap_or_else(|| panic!("fixture lacks {key}"))
+        };
+        for (name, case) in cases {
+            let a = load_rgb(&format!("{name}_a.png"));
+            let b = load_rgb(&format!("{name}_b.png"));
+            let region = load_region(&format!("{name}_region.png"));
+            assert_eq!(a.width() as f64, num(case, "width"));
+            assert_eq!(a.height() as f64, num(case, "height"));
+
+            let whole = image_scores(&a, &b, None).unwrap();
+            let want = num(case, "ssim");
+            assert!(close(whole.ssim, want, 1e-6), "{name}: ssim {} vs {want}", whole.ssim);
+            let want = num(case, "mse");
+            assert!(rel_close(whole.mse, want, 1e-9), "{name}: mse {} vs {want}", whole.mse);
+            let want = num(case, "psnr");
+            assert!(rel_close(whole.psnr, want, 1e-9), "{name}: psnr {} vs {want}", whole.psnr);
+
+            let part = image_scores(&a, &b, Some(&region)).unwrap();
+            let want = num(case, "ssim_region");
+            assert!(close(part.ssim, want, 1e-6), "{name}: region ssim {} vs {want}", part.ssim);
+            let want = num(case, "mse_region");
+            assert!(rel_close(part.mse, want, 1e-9), "{name}: region mse {} vs {want}", part.mse);
+            let want = num(case, "psnr_region");
+            assert!(rel_close(part.psnr, want, 1e-9), "{name}: region psnr {} vs {want}", part.psnr);
+
+            if case.get("miou_whole").is_some() {
+                let pred = ClassMap::from_rgb_nearest(&b);
+                let truth = ClassMap::from_rgb_nearest(&a);
+                let s = label_scores(&pred, &truth, None).unwrap();
+                assert!(close(s.miou, num(case, "miou_whole"), 1e-12), "{name}: miou");
+                assert!(close(s.pixel_accuracy, num(case, "accuracy_whole"), 1e-12));
+                let s = label_scores(&pred, &truth, Some(&region)).unwrap();
+                assert!(close(s.miou, num(case, "miou_region"), 1e-12), "{name}: region miou");
+                assert!(close(s.pixel_accuracy, num(case, "accuracy_region"), 1e-12));
+            }
+        }
+    }
+
+    #[test]
+    fn summary_statistics_by_hand() {
+        let s = summarize(&[4.0, 1.0, 3.0, 2.0]).unwrap();
+        assert_eq!(s.n, 4);
+        assert!(close(s.mean, 2.5, 1e-15));
+        // Population variance: (2.25 + 0.25 + 0.25 + 2.25) / 4 = 1.25; sample: 5 / 3.
+        assert!(close(s.std, 1.25f64.sqrt(), 1e-15));
+        assert!(close(s.std_sample.unwrap(), (5.0f64 / 3.0).sqrt(), 1e-15));
+        // Positions q(n-1): 0.75 -> 1.75, 1.5 -> 2.5, 2.25 -> 3.25.
+        assert!(close(s.q1, 1.75, 1e-15));
+        assert!(close(s.median, 2.5, 1e-15));
+        assert!(close(s.q3, 3.25, 1e-15));
+        assert!(close(s.iqr, 1.5, 1e-15));
+        assert_eq!((s.min, s.max), (1.0, 4.0));
+
+        let odd = summarize(&[10.0, 0.0, 5.0, 1.0, 7.0]).unwrap();
+        assert_eq!(odd.median, 5.0);
+        assert_eq!((odd.q1, odd.q3), (1.0, 7.0));
+
+        let one = summarize(&[3.5]).unwrap();
+        assert_eq!((one.mean, one.std, one.median, one.iqr), (3.5, 0.0, 3.5, 0.0));
+        assert_eq!(one.std_sample, None);
+
+        assert_eq!(summarize(&[]), Err(ScoringError::EmptySample));
+        assert!(matches!(
+            summarize(&[1.0, f64::NAN]),
+            Err(ScoringError::NonFinite { index: 1, .. })
+        ));
+    }
+
+    #[test]
+    fn patch_region_covers_exactly_the_chosen_patches() {
+        let g = PatchGrid::default();
+        let r = patch_region(&g, [0, g.index(13, 13)]).unwrap();
+        assert_eq!(r.len(), 224 * 224);
+        assert_eq!(r.iter().filter(|&&b| b).count(), 2 * 256);
+        assert!(r[0] && r[15 * 224 + 15] && !r[16] && !r[16 * 224]);
+        assert!(r[223 * 224 + 223] && r[208 * 224 + 208] && !r[207 * 224 + 208]);
+        assert_eq!(
+            patch_region(&g, [196]),
+            Err(ScoringError::PatchOutOfRange {
+                index: 196,
+                len: 196
+            })
+        );
+    }
+}
