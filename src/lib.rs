@@ -5,3 +5,4 @@
 //! variance -> [`planning`] (optional) -> encoded response ([`server`]).
 pub mod grid;
 pub mod model;
+pub mod predictor;
