@@ -1,0 +1,427 @@
+use crate::predictor::{MapPredictor, PredictInput};
+use std::collections::VecDeque;
+use std::panic::AssertUnwindSafe;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::oneshot;
+
+/// Sizing of the engine; every field has a CLI flag in the server.
+#[derive(Debug, Clone)]
+pub struct EngineConfig {
+    /// Worker threads sharing the one loaded model (1 is right on a small CPU: a forward
+    /// already uses all cores).
+    pub workers: usize,
+    /// Most samples (maps) in one forward.
+    pub max_batch: usize,
+    /// Most jobs waiting in the queue; one more is refused with `Overloaded`.
+    pub queue_depth: usize,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        EngineConfig {
+            workers: 1,
+            max_batch: 16,
+            queue_depth: 256,
+        }
+    }
+}
+
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum EngineError {
+    #[error("the inference queue is full ({depth} jobs waiting); retry shortly")]
+    Overloaded { depth: usize },
+    #[error("the server is shutting down")]
+    ShuttingDown,
+    #[error("a job of {samples} samples exceeds the batch limit of {max}")]
+    TooLarge { samples: usize, max: usize },
+    #[error("prediction failed: {0}")]
+    Predict(String),
+    #[error("internal error in the inference worker")]
+    Internal,
+}
+
+/// The answer to one job, with where its time went.
+#[derive(Debug, Clone)]
+pub struct JobResult {
+    pub outputs: Vec<Vec<f32>>,
+    pub queue_time: Duration,
+    pub inference_time: Duration,
+    /// Samples in the forward this job ran in (its own and others').
+    pub batch_samples: usize,
+}
+
+struct Entry {
+    inputs: Vec<PredictInput>,
+    tx: oneshot::Sender<Result<JobResult, EngineError>>,
+    enqueued: Instant,
+}
+
+struct State {
+    queue: VecDeque<Entry>,
+    closed: bool,
+}
+
+struct Inner {
+    predictor: Arc<dyn MapPredictor>,
+    cfg: EngineConfig,
+    state: Mutex<State>,
+    wake: Condvar,
+    ready: AtomicBool,
+}
+
+/// Cloneable handle to the engine.
+#[derive(Clone)]
+pub struct Engine {
+    inner: Arc<Inner>,
+    workers: Arc<Mutex<Vec<std::thread::JoinHandle<()>>>>,
+}
+
+impl Engine {
+    /// Starts the worker threads. The engine reports not ready until [`Engine::warm_up`] ran.
+    pub fn start(predictor: Arc<dyn MapPredictor>, cfg: EngineConfig) -> Engine {
+        let cfg = EngineConfig {
+            workers: cfg.workers.max(1),
+            max_batch: cfg.max_batch.max(1),
+            queue_depth: cfg.queue_depth.max(1),
+        };
+        let inner = Arc::new(Inner {
+            predictor,
+            cfg: cfg.clone(),
+            state: Mutex::new(State {
+                queue: VecDeque::new(),
+                closed: false,
+            }),
+            wake: Condvar::new(),
+            ready: AtomicBool::new(false),
+        });
+        let handles = (0..cfg.workers)
+            .map(|i| {
+                let inner = inner.clone();
+                std::thread::Builder::new()
+                    .name(format!("mapmae-worker-{i}"))
+                    .spawn(move || worker(inner))
+                    .expect("spawning a worker thread at start-up")
+            })
+            .collect();
+        Engine {
+            inner,
+            workers: Arc::new(Mutex::new(handles)),
+        }
+    }
+
+    pub fn predictor(&self) -> &Arc<dyn MapPredictor> {
+        &self.inner.predictor
+    }
+
+    pub fn config(&self) -> &EngineConfig {
+        &self.inner.cfg
+    }
+
+    /// Runs one full-size forward of a blank map so the first request pays no one-off costs,
+    /// then marks the engine ready (the `/health` probe).
+    pub async fn warm_up(&self) -> Result<Duration, EngineError> {
+        let size = self.inner.predictor.image_size();
+        let patches = (size / self.inner.predictor.patch_size()).pow(2);
+        let input = PredictInput {
+            pixels: vec![0.5; 3 * size * size],
+            visible: (0..patches).collect(),
+            known: vec![true; size * size],
+        };
+        let t = Instant::now();
+        self.submit(vec![input]).await?;
+        self.inner.ready.store(true, Ordering::SeqCst);
+        Ok(t.elapsed())
+    }
+
+    pub fn is_ready(&self) -> bool {
+        self.inner.ready.load(Ordering::SeqCst) && !self.lock().closed
+    }
+
+    pub fn queue_len(&self) -> usize {
+        self.lock().queue.len()
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, State> {
+        // A worker never panics while holding the lock (predictions run outside it), so a
+        // poisoned lock still holds a consistent queue.
+        self.inner.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Queues one job and waits for its answer. Refuses at once when the queue is full or
+    /// the engine is shutting down. Dropping the returned future withdraws the job.
+    pub async fn submit(&self, inputs: Vec<PredictInput>) -> Result<JobResult, EngineError> {
+        if inputs.len() > self.inner.cfg.max_batch {
+            return Err(EngineError::TooLarge {
+                samples: inputs.len(),
+                max: self.inner.cfg.max_batch,
+            });
+        }
+        let (tx, rx) = oneshot::channel();
+        {
+            let mut st = self.lock();
+            if st.closed {
+                return Err(EngineError::ShuttingDown);
+            }
+            if st.queue.len() >= self.inner.cfg.queue_depth {
+                metrics::counter!("mapmae_engine_rejected_total").increment(1);
+                return Err(EngineError::Overloaded {
+                    depth: self.inner.cfg.queue_depth,
+                });
+            }
+            st.queue.push_back(Entry {
+                inputs,
+                tx,
+                enqueued: Instant::now(),
+            });
+            metrics::gauge!("mapmae_queue_size").increment(1.0);
+        }
+        self.inner.wake.notify_one();
+        rx.await.map_err(|_| EngineError::Internal)?
+    }
+
+    /// Stops admitting; queued jobs still run. `join` waits for the workers to finish them.
+    pub fn close(&self) {
+        self.lock().closed = true;
+        self.inner.wake.notify_all();
+    }
+
+    /// Closes and waits until every queued job has been answered.
+    pub fn join(&self) {
+        self.close();
+        let handles: Vec<_> = std::mem::take(&mut *self.workers.lock().unwrap_or_else(|p| p.into_inner()));
+        for h in handles {
+            let _ = h.join();
+        }
+    }
+}
+
+/// Takes the next batch: whole jobs in FIFO order while their samples fit `max_batch`,
+/// skipping (and counting) jobs whose caller is gone. None once closed and drained.
+fn next_batch(inner: &Inner) -> Option<Vec<Entry>> {
+    let mut st = inner.state.lock().unwrap_or_else(|p| p.into_inner());
+    loop {
+        let mut batch: Vec<Entry> = Vec::new();
+        let mut samples = 0;
+        while let Some(front) = st.queue.front() {
+            if front.tx.is_closed() {
+                st.queue.pop_front();
+                metrics::gauge!("mapmae_queue_size").decrement(1.0);
+                metrics::counter!("mapmae_engine_dropped_total").increment(1);
+                continue;
+            }
+            if !batch.is_empty() && samples + front.inputs.len() > inner.cfg.max_batch {
+                break;
+            }
+            let e = st.queue.pop_front().expect("front exists");
+            metrics::gauge!("mapmae_queue_size").decrement(1.0);
+            samples += e.inputs.len();
+            batch.push(e);
+        }
+        if !batch.is_empty() {
+            return Some(batch);
+        }
+        if st.closed {
+            return None;
+        }
+        st = inner.wake.wait(st).unwrap_or_else(|p| p.into_inner());
+    }
+}
+
+fn worker(inner: Arc<Inner>) {
+    while let Some(mut batch) = next_batch(&inner) {
+        let started = Instant::now();
+        let counts: Vec<usize> = batch.iter().map(|e| e.inputs.len()).collect();
+        let inputs: Vec<PredictInput> = batch.iter_mut().flat_map(|e| std::mem::take(&mut e.inputs)).collect();
+        let samples = inputs.len();
+        let result = std::panic::catch_unwind(AssertUnwindSafe(|| inner.predictor.predict(&inputs)));
+        let inference_time = started.elapsed();
+        metrics::histogram!("mapmae_batch_size").record(samples as f64);
+        metrics::histogram!("mapmae_inference_duration_seconds").record(inference_time.as_secs_f64());
+        match result {
+            Ok(Ok(outputs)) if outputs.len() == samples => {
+                let mut outputs = outputs.into_iter();
+                for (e, n) in batch.into_iter().zip(counts) {
+                    let mine: Vec<Vec<f32>> = outputs.by_ref().take(n).collect();
+                    let _ = e.tx.send(Ok(JobResult {
+                        outputs: mine,
+                        queue_time: started.saturating_duration_since(e.enqueued),
+                        inference_time,
+                        batch_samples: samples,
+                    }));
+                }
+            }
+            Ok(Ok(_)) => fail_all(batch, EngineError::Internal),
+            Ok(Err(err)) => {
+                tracing::warn!(error = %err, "prediction failed");
+                fail_all(batch, EngineError::Predict(err.to_string()));
+            }
+            Err(_) => {
+                tracing::error!("the predictor panicked; the batch is answered with 500");
+                fail_all(batch, EngineError::Internal);
+            }
+        }
+    }
+}
+
+fn fail_all(batch: Vec<Entry>, err: EngineError) {
+    for e in batch {
+        let _ = e.tx.send(Err(err.clone()));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::predictor::{PredictError, PredictInput};
+    use std::sync::atomic::AtomicUsize;
+
+    /// Echoes its input after a delay and records batch sizes; panics on a marked input.
+    struct Slow {
+        delay: Duration,
+        batches: Mutex<Vec<usize>>,
+        calls: AtomicUsize,
+    }
+
+    impl MapPredictor for Slow {
+        fn id(&self) -> &str {
+            "slow-echo"
+        }
+        fn image_size(&self) -> usize {
+            2
+        }
+        fn patch_size(&self) -> usize {
+            1
+        }
+        fn is_learned(&self) -> bool {
+            false
+        }
+        fn predict(&self, batch: &[PredictInput]) -> Result<Vec<Vec<f32>>, PredictError> {
+            self.calls.fetch_add(1, Ordering::SeqCst);
+            self.batches.lock().unwrap().push(batch.len());
+            std::thread::sleep(self.delay);
+            if batch.iter().any(|b| b.pixels[0] < 0.0) {
+                panic!("marked input");
+            }
+            Ok(batch.iter().map(|b| b.pixels.clone()).collect())
+        }
+    }
+
+    fn input(v: f32) -> PredictInput {
+        PredictInput {
+            pixels: vec![v; 12],
+            visible: vec![0],
+            known: vec![true; 4],
+        }
+    }
+
+    fn slow(ms: u64) -> Arc<Slow> {
+        Arc::new(Slow {
+            delay: Duration::from_millis(ms),
+            batches: Mutex::new(vec![]),
+            calls: AtomicUsize::new(0),
+        })
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn concurrent_jobs_batch_and_each_gets_its_own_answer() {
+        let p = slow(30);
+        let engine = Engine::start(p.clone(), EngineConfig { workers: 1, max_batch: 8, queue_depth: 100 });
+        let mut handles = Vec::new();
+        for i in 0..20 {
+            let e = engine.clone();
+            handles.push(tokio::spawn(async move { (i, e.submit(vec![input(i as f32)]).await) }));
+        }
+        for h in handles {
+            let (i, r) = h.await.unwrap();
+            let r = r.unwrap();
+            assert_eq!(r.outputs, vec![vec![i as f32; 12]], "job {i} got someone else's answer");
+        }
+        let batches = p.batches.lock().unwrap().clone();
+        assert_eq!(batches.iter().sum::<usize>(), 20);
+        assert!(batches.iter().any(|&b| b > 1), "no batching happened: {batches:?}");
+        assert!(batches.iter().all(|&b| b <= 8));
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_full_queue_refuses_at_once_and_admitted_jobs_finish() {
+        let p = slow(100);
+        let engine = Engine::start(p, EngineConfig { workers: 1, max_batch: 1, queue_depth: 2 });
+        let mut handles = Vec::new();
+        for i in 0..8 {
+            let e = engine.clone();
+            handles.push(tokio::spawn(async move { e.submit(vec![input(i as f32)]).await }));
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        let mut ok = 0;
+        let mut overloaded = 0;
+        for h in handles {
+            match h.await.unwrap() {
+                Ok(_) => ok += 1,
+                Err(EngineError::Overloaded { depth: 2 }) => overloaded += 1,
+                Err(e) => panic!("unexpected {e}"),
+            }
+        }
+        assert!(overloaded >= 4, "only {overloaded} refused");
+        assert_eq!(ok + overloaded, 8);
+        assert!(ok >= 2);
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn withdrawn_jobs_leave_the_queue_without_a_forward() {
+        let p = slow(150);
+        let engine = Engine::start(p.clone(), EngineConfig { workers: 1, max_batch: 1, queue_depth: 10 });
+        let e = engine.clone();
+        let first = tokio::spawn(async move { e.submit(vec![input(1.0)]).await });
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        // Give up on the second after 10 ms, while the first still runs.
+        let r = tokio::time::timeout(Duration::from_millis(10), engine.submit(vec![input(2.0)])).await;
+        assert!(r.is_err());
+        first.await.unwrap().unwrap();
+        let third = engine.submit(vec![input(3.0)]).await.unwrap();
+        assert_eq!(third.outputs[0][0], 3.0);
+        assert_eq!(p.calls.load(Ordering::SeqCst), 2, "the withdrawn job was computed");
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_panicking_predictor_answers_internal_and_the_engine_keeps_serving() {
+        let p = slow(1);
+        let engine = Engine::start(p, EngineConfig::default());
+        assert_eq!(engine.submit(vec![input(-1.0)]).await.unwrap_err(), EngineError::Internal);
+        assert!(engine.submit(vec![input(4.0)]).await.is_ok());
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn close_refuses_new_jobs_but_drains_queued_ones() {
+        let p = slow(50);
+        let engine = Engine::start(p, EngineConfig { workers: 1, max_batch: 1, queue_depth: 10 });
+        let mut handles = Vec::new();
+        for i in 0..3 {
+            let e = engine.clone();
+            handles.push(tokio::spawn(async move { e.submit(vec![input(i as f32)]).await }));
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+        engine.close();
+        assert_eq!(engine.submit(vec![input(9.0)]).await.unwrap_err(), EngineError::ShuttingDown);
+        for h in handles {
+            assert!(h.await.unwrap().is_ok());
+        }
+        let e2 = engine.clone();
+        tokio::task::spawn_blocking(move || e2.join()).await.unwrap();
+        assert!(!engine.is_ready());
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn uncertainty_sized_jobs_stay_whole_and_oversized_ones_are_refused() {
+        let p = slow(5);
+        let engine = Engine::start(p.clone(), EngineConfig { workers: 1, max_batch: 4, queue_depth: 10 });
+        let r = engine.submit((0..4).map(|i| input(i as f32)).collect()).await.unwrap();
+        assert_eq!(r.outputs.len(), 4);
+        assert_eq!(r.batch_samples, 4);
+        assert!(matches!(
+            engine.submit((0..5).map(|i| input(i as f32)).collect()).await,
+            Err(EngineError::TooLarge { samples: 5, max: 4 })
+        ));
+    }
+}
