@@ -12,15 +12,21 @@ Pairing with the Rust bench: `cargo bench --bench forward` times the same checkp
 directory. For a fair comparison give both the SAME directory, the same thread count (candle
 uses rayon: RAYON_NUM_THREADS=2 for --threads 2), the same batch sizes (1 and 8) and visible
 counts (all L = 196 patches, mask_ratio 0.0; and 49, mask_ratio 0.75), and run them back to
-back on the same idle machine. Inputs are random (torch.manual_seed(0) randn pixels, fixed
+back on the same idle machine, e.g.
+
+    /work/venv-torch/bin/python bench/make_random_checkpoint.py --size large --out /tmp/vitl-random
+    RAYON_NUM_THREADS=2 cargo bench --bench forward -- --model /tmp/vitl-random --runs 7
+    /work/venv-torch/bin/python bench/pytorch_forward.py /tmp/vitl-random --threads 2 --runs 7
+
+(the Rust bench can also write the directory itself with `-- --size large --write DIR`). Inputs are random (torch.manual_seed(0) randn pixels, fixed
 noise): timing does not depend on pixel content, only on shapes.
 
 What is timed: one call of model(pixel_values=..., noise=...) per run, after one untimed
 warm-up per configuration; the median (and min/max) over --runs is reported, because this VM
 shows sporadic 3-10x slow runs. Model loading is timed separately and not included.
 
-Output: a table on stdout (with the 1-min load average before/after: discard runs taken while
-anything else was using the cores); with --json the table goes to stderr and stdout gets one JSON
+Output: a table on stdout, with the 1-min load average and, per row, the CPU other processes
+used during the timed runs ("others cpu", in cores): discard rows where anything else ran; with --json the table goes to stderr and stdout gets one JSON
 object (versions, threads, model_dir, per-configuration median_ms/min_ms/max_ms/runs_ms).
 """
 
@@ -36,6 +42,23 @@ import time
 import torch
 import transformers
 from transformers import ViTMAEForPreTraining
+
+
+def _busy_jiffies() -> tuple[int, int] | None:
+    """(busy jiffies of the whole machine, of this process) from /proc; None off Linux.
+
+    Their difference over a timed run is CPU that other processes took while we ran, which is
+    what makes multi-threaded torch timings worthless (see the load warning in main)."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(x) for x in f.readline().split()[1:]]
+        with open("/proc/self/stat") as f:
+            own = f.read().rsplit(")", 1)[1].split()
+        # /proc/stat: user nice system idle iowait irq softirq steal ...; idle + iowait are idle.
+        busy = sum(fields) - fields[3] - (fields[4] if len(fields) > 4 else 0)
+        return busy, int(own[11]) + int(own[12])  # utime + stime of all our threads
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def mask_ratio_for(visible: int, num_patches: int) -> float:
@@ -101,10 +124,16 @@ def main() -> None:
                 if kept != k or tuple(out.logits.shape) != (batch, num_patches, cfg.patch_size**2 * 3):
                     raise AssertionError(f"expected {k} visible, got {kept}; logits {tuple(out.logits.shape)}")
                 times = []
+                j0, t_all0 = _busy_jiffies(), time.perf_counter()
                 for _ in range(args.runs):
                     t = time.perf_counter()
                     model(pixel_values=pixels, noise=noise)
                     times.append((time.perf_counter() - t) * 1000.0)
+                j1, wall = _busy_jiffies(), time.perf_counter() - t_all0
+            others_cpu = None
+            if j0 is not None and j1 is not None and wall > 0:
+                hz = os.sysconf("SC_CLK_TCK")
+                others_cpu = max(0.0, ((j1[0] - j0[0]) - (j1[1] - j0[1])) / hz / wall)
             results.append(
                 dict(
                     batch=batch,
@@ -114,6 +143,7 @@ def main() -> None:
                     min_ms=min(times),
                     max_ms=max(times),
                     runs_ms=[round(x, 3) for x in times],
+                    others_cpu=others_cpu,
                 )
             )
 
@@ -126,13 +156,22 @@ def main() -> None:
         f"runs {args.runs}, load {load_s:.1f} s, loadavg before/after {load_before[0]:.2f}/{load_after[0]:.2f}",
         file=table_out,
     )
-    print(f"{'batch':>5} {'visible':>7} {'median ms':>10} {'min ms':>9} {'max ms':>9} {'ms/image':>9}", file=table_out)
+    print(
+        f"{'batch':>5} {'visible':>7} {'median ms':>10} {'min ms':>9} {'max ms':>9} {'ms/image':>9} {'others cpu':>10}",
+        file=table_out,
+    )
     for r in results:
+        others = "n/a" if r["others_cpu"] is None else f"{r['others_cpu']:.2f}"
         print(
             f"{r['batch']:>5} {r['visible']:>7} {r['median_ms']:>10.1f} {r['min_ms']:>9.1f} "
-            f"{r['max_ms']:>9.1f} {r['median_ms'] / r['batch']:>9.1f}",
+            f"{r['max_ms']:>9.1f} {r['median_ms'] / r['batch']:>9.1f} {others:>10}",
             file=table_out,
         )
+    print(
+        "others cpu = cores' worth of CPU used by other processes during the timed runs; "
+        "distrust rows where it is above ~0.05",
+        file=table_out,
+    )
     if args.json:
         json.dump(
             dict(
