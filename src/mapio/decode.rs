@@ -298,7 +298,10 @@ pub fn decode_pgm(bytes: &[u8], limits: &DecodeLimits) -> Result<GrayImage> {
                         found: out.len() as u64,
                     });
                 }
-                return Err(pgm_err(&format!("pixel {} is not a decimal number", out.len())));
+                return Err(pgm_err(&format!(
+                    "pixel {} is not a decimal number",
+                    out.len()
+                )));
             };
             if v > h.maxval {
                 return Err(pgm_err(&format!(
@@ -328,7 +331,10 @@ pub fn decode_pgm(bytes: &[u8], limits: &DecodeLimits) -> Result<GrayImage> {
                 u16::from_be_bytes([chunk[0], chunk[1]]) as u32
             };
             if v > h.maxval {
-                return Err(pgm_err(&format!("pixel {i} is {v}, above maxval {}", h.maxval)));
+                return Err(pgm_err(&format!(
+                    "pixel {i} is {v}, above maxval {}",
+                    h.maxval
+                )));
             }
             out.push(scale(v));
         }

@@ -30,10 +30,16 @@ pub enum MapIoError {
     },
 
     #[error("cannot decode {format}: {detail}")]
-    Decode { format: &'static str, detail: String },
+    Decode {
+        format: &'static str,
+        detail: String,
+    },
 
     #[error("cannot encode {format}: {detail}")]
-    Encode { format: &'static str, detail: String },
+    Encode {
+        format: &'static str,
+        detail: String,
+    },
 
     #[error("invalid base64: {detail}; send standard base64 (optionally as a data: URL)")]
     Base64 { detail: String },
@@ -74,11 +80,7 @@ pub enum MapIoError {
     BadColour { text: String },
 
     #[error("label {label} at pixel {index} is outside the palette of {len} colours")]
-    LabelOutOfPalette {
-        label: u8,
-        index: usize,
-        len: usize,
-    },
+    LabelOutOfPalette { label: u8, index: usize, len: usize },
 
     #[error("unknown modality {text:?}: use one of rgb, semantic, binary, occupancy")]
     UnknownModality { text: String },
@@ -152,6 +154,9 @@ pub enum MapIoError {
 
     #[error("tile overlap {overlap} must be smaller than the tile size {tile}")]
     Overlap { overlap: usize, tile: usize },
+
+    #[error("invalid framing: {detail}; pass back the framing that frame() returned")]
+    BadFraming { detail: String },
 
     #[error("{count} tile predictions given but the framing has {expected} tiles")]
     TileCount { count: usize, expected: usize },

@@ -192,6 +192,21 @@ pub enum Convention {
     Binary,
 }
 
+impl Convention {
+    /// The `occupied_value` form of the option: 1 means the 0/1 convention, 100 the 0..100 one.
+    pub fn from_occupied_value(value: i64) -> Result<Convention> {
+        match value {
+            1 => Ok(Convention::Binary),
+            100 => Ok(Convention::Percent),
+            _ => Err(MapIoError::OutOfRange {
+                field: "occupied_value",
+                value: value as f64,
+                expected: "1 (0/1 grids) or 100 (0..100 grids)",
+            }),
+        }
+    }
+}
+
 /// Thresholds on p = value / 100, map_server's trinary rule: occupied if p > `occupied`, free
 /// if p < `free`, otherwise unknown. With the defaults (0.65, 0.196) that is 66..=100 occupied,
 /// 0..=19 free, 20..=65 unknown (so they are predicted, not trusted).
@@ -325,9 +340,9 @@ pub fn grid_to_classes(
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum OutsideAs {
-    /// 100. Outside the building is not somewhere a robot can drive, and -1 would be read as
-    /// free by Nav2 whenever `track_unknown_space` is off (its default in many configs), sending
-    /// the planner through walls the model just predicted.
+    /// Lethal, 100: outside the building is not somewhere a robot can drive, and writing unknown (-1)
+    /// instead would be read as free by Nav2 whenever `track_unknown_space` is off (its default
+    /// in many configs), sending the planner through walls the model just predicted.
     #[default]
     Occupied,
     /// -1, for callers who want "outside" kept distinct from walls and handle unknown themselves.
@@ -405,6 +420,20 @@ pub fn classes_to_grid(
         }
     }
     Ok(out)
+}
+
+/// `data` sent as base64 of the raw int8 bytes (rosbridge's encoding of byte arrays).
+pub fn data_from_base64(text: &str) -> Result<Vec<i8>> {
+    Ok(super::encode::base64_decode(text)?
+        .into_iter()
+        .map(|b| b as i8)
+        .collect())
+}
+
+/// The inverse of [`data_from_base64`].
+pub fn data_to_base64(data: &[i8]) -> String {
+    let bytes: Vec<u8> = data.iter().map(|&v| v as u8).collect();
+    super::encode::base64_encode(&bytes)
 }
 
 /// A per-pixel scalar (e.g. predictive variance) as a grid of 0..=100 on the caller's
@@ -610,12 +639,21 @@ pub(crate) mod tests {
         ));
         let mut g = grid(1, 1, vec![0]);
         g.info.resolution = f64::NAN;
-        assert!(matches!(g.validate(&lim), Err(MapIoError::NotPositive { .. })));
+        assert!(matches!(
+            g.validate(&lim),
+            Err(MapIoError::NotPositive { .. })
+        ));
         g.info.resolution = -0.05;
-        assert!(matches!(g.validate(&lim), Err(MapIoError::NotPositive { .. })));
+        assert!(matches!(
+            g.validate(&lim),
+            Err(MapIoError::NotPositive { .. })
+        ));
         g.info.resolution = 0.05;
         g.info.origin.position.x = f64::INFINITY;
-        assert!(matches!(g.validate(&lim), Err(MapIoError::NotFinite { .. })));
+        assert!(matches!(
+            g.validate(&lim),
+            Err(MapIoError::NotFinite { .. })
+        ));
         assert!(matches!(
             grid(0, 0, vec![]).validate(&lim),
             Err(MapIoError::ZeroSize { .. })
@@ -630,7 +668,10 @@ pub(crate) mod tests {
             free: 0.5,
             convention: Convention::Auto,
         };
-        assert!(matches!(bad_t.validate(), Err(MapIoError::OutOfRange { .. })));
+        assert!(matches!(
+            bad_t.validate(),
+            Err(MapIoError::OutOfRange { .. })
+        ));
         let nan_t = Thresholds {
             occupied: f64::NAN,
             ..Default::default()
@@ -652,7 +693,13 @@ pub(crate) mod tests {
             Err(MapIoError::LengthMismatch { .. })
         ));
         assert!(matches!(
-            classes_to_grid(&g, &pred, &[false; 4], Some(&[true; 5]), &ToGridOptions::default()),
+            classes_to_grid(
+                &g,
+                &pred,
+                &[false; 4],
+                Some(&[true; 5]),
+                &ToGridOptions::default()
+            ),
             Err(MapIoError::LengthMismatch { .. })
         ));
     }
@@ -665,6 +712,19 @@ pub(crate) mod tests {
         assert_eq!(out.data, vec![50, 100, 0, 25]);
         assert_eq!(values_to_grid(&g, &[3.0; 4]).unwrap().data, vec![0; 4]);
         assert!(values_to_grid(&g, &[0.0, f32::NAN, 0.0, 0.0]).is_err());
+        assert_eq!(
+            Convention::from_occupied_value(1).unwrap(),
+            Convention::Binary
+        );
+        assert_eq!(
+            Convention::from_occupied_value(100).unwrap(),
+            Convention::Percent
+        );
+        assert!(Convention::from_occupied_value(255).is_err());
+        let d = vec![-1i8, 0, 100, 37];
+        assert_eq!(data_from_base64(&data_to_base64(&d)).unwrap(), d);
+        // 0xff is -1: the byte form rosbridge sends.
+        assert_eq!(data_from_base64("/wBk").unwrap(), vec![-1, 0, 100]);
         let q = Quaternion::from_yaw(1.2);
         assert!((q.yaw() - 1.2).abs() < 1e-12);
     }

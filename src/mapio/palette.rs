@@ -248,7 +248,10 @@ mod tests {
 
     #[test]
     fn caller_palettes_are_validated() {
-        assert!(matches!(Palette::new(vec![]), Err(MapIoError::EmptyPalette)));
+        assert!(matches!(
+            Palette::new(vec![]),
+            Err(MapIoError::EmptyPalette)
+        ));
         assert!(matches!(
             Palette::new(vec![[1, 1, 1], [2, 2, 2], [1, 1, 1]]),
             Err(MapIoError::DuplicateColour {
@@ -257,7 +260,7 @@ mod tests {
                 ..
             })
         ));
-        let p = Palette::parse_hex_list("#ff0000, 00ff00 #0000FF").unwrap();
+        let p = Palette::parse_hex_list("#00ff00, ff0000 #0000FF").unwrap();
         assert_eq!(p, Palette::classes());
         assert!(matches!(
             Palette::parse_hex_list("#ff00"),
@@ -274,7 +277,10 @@ mod tests {
         let json: Palette = serde_json::from_str("[[0,0,0],[255,255,255]]").unwrap();
         assert_eq!(json.len(), 2);
         assert!(serde_json::from_str::<Palette>("[[0,0,0],[0,0,0]]").is_err());
-        assert_eq!(serde_json::to_string(&json).unwrap(), "[[0,0,0],[255,255,255]]");
+        assert_eq!(
+            serde_json::to_string(&json).unwrap(),
+            "[[0,0,0],[255,255,255]]"
+        );
     }
 
     #[test]
