@@ -171,7 +171,8 @@ impl OccupancyGrid {
         self.info.height as usize
     }
 
-    /// Index into `data` of image pixel (x, y): the row flip, in one place.
+    /// Index into `data` of image pixel (x, y): the row flip, in one place. Needs x < width and
+    /// y < height, which the loops over a validated grid guarantee.
     pub fn cell_index(&self, x: usize, y: usize) -> usize {
         (self.height() - 1 - y) * self.width() + x
     }
