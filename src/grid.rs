@@ -194,8 +194,8 @@ impl PatchGrid {
         let half = size / 2;
         let x0 = x.saturating_sub(half);
         let y0 = y.saturating_sub(half);
-        let x1 = (x0 + size).min(self.cols * self.patch);
-        let y1 = (y0 + size).min(self.rows * self.patch);
+        let x1 = (x + size - half).min(self.cols * self.patch);
+        let y1 = (y + size - half).min(self.rows * self.patch);
         if x1 == 0 || y1 == 0 || x0 >= x1 || y0 >= y1 {
             return BTreeSet::new();
         }

@@ -5,5 +5,9 @@
 //! variance -> [`planning`] (optional) -> encoded response ([`server`]).
 pub mod engine;
 pub mod grid;
+pub mod inference;
+pub mod mapio;
 pub mod model;
+pub mod planning;
 pub mod predictor;
+pub mod server;

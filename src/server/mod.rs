@@ -1,0 +1,283 @@
+//! The HTTP service: axum routes over the engine, the map I/O and the planners. It owns no
+//! algorithm; each handler maps a request to library calls and their answers (or errors) back.
+
+pub mod config;
+pub mod error;
+pub mod extract;
+pub mod metrics;
+pub mod openapi;
+pub mod payload;
+pub mod routes;
+pub mod state;
+
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::Router;
+use sha2::{Digest, Sha256};
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+use tokio::sync::Semaphore;
+use tower_http::catch_panic::CatchPanicLayer;
+use tower_http::trace::TraceLayer;
+use utoipa_swagger_ui::SwaggerUi;
+
+pub use config::ServerConfig;
+pub use error::ApiError;
+pub use state::{AppState, ModelInfo, SharedState};
+
+use crate::engine::{Engine, EngineConfig};
+use crate::mapio::DecodeLimits;
+use crate::model::Mae;
+use crate::predictor::{Baseline, BaselineKind, MaePredictor, MapPredictor};
+
+/// Directory name of the embedded default model under `weights/`.
+pub const DEFAULT_MODEL: &str = "mapmae-small";
+
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error("cannot load the model from {path}: {source}")]
+    Model {
+        path: String,
+        #[source]
+        source: crate::model::ModelError,
+    },
+    #[error("{0}")]
+    Config(String),
+    #[error("cannot bind {addr}: {source}")]
+    Bind {
+        addr: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("warm-up forward failed: {0}")]
+    WarmUp(String),
+}
+
+fn sha256_file(path: &Path) -> String {
+    match std::fs::read(path) {
+        Ok(bytes) => format!("{:x}", Sha256::digest(&bytes)),
+        Err(_) => String::new(),
+    }
+}
+
+/// Reads the licence line a model card (`README.md` beside the weights) declares, if any.
+fn card_licence(dir: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(dir.join("README.md")).ok()?;
+    text.lines()
+        .find_map(|l| {
+            l.trim()
+                .strip_prefix("licence:")
+                .or_else(|| l.trim().strip_prefix("license:"))
+        })
+        .map(|s| s.trim().to_string())
+}
+
+/// Loads the predictor a `--model` value names.
+pub fn load_predictor(
+    model: Option<&str>,
+) -> Result<(Arc<dyn MapPredictor>, ModelInfo), StartError> {
+    let size = crate::grid::MAP_SIZE;
+    let patch = crate::grid::PATCH;
+    let baseline = |kind, id: &str| -> (Arc<dyn MapPredictor>, ModelInfo) {
+        (
+            Arc::new(Baseline::new(kind, size, patch)),
+            ModelInfo {
+                id: id.into(),
+                source: "built-in baseline".into(),
+                sha256: String::new(),
+                learned: false,
+                licence: "Apache-2.0".into(),
+                untrained: false,
+                config: None,
+                parameters: None,
+            },
+        )
+    };
+    let dir = match model {
+        Some("nearest") => return Ok(baseline(BaselineKind::Nearest, "nearest")),
+        Some("unknown-as-free") => {
+            return Ok(baseline(BaselineKind::UnknownAsFree, "unknown-as-free"))
+        }
+        Some(m) => std::path::PathBuf::from(m),
+        None => ServerConfig::default_model_dir(),
+    };
+    if !dir.is_dir() {
+        return Err(StartError::Config(format!(
+            "model `{}` is neither a directory with config.json + model.safetensors nor a baseline \
+             (nearest, unknown-as-free); Hub ids need the `hub` feature and a network",
+            dir.display()
+        )));
+    }
+    let device = candle_core::Device::Cpu;
+    let mae = Mae::load_dir(&dir, &device).map_err(|source| StartError::Model {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let cfg = mae.config().clone();
+    let id = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "mae".into());
+    let untrained = dir.join("UNTRAINED").exists();
+    let licence = card_licence(&dir).unwrap_or_else(|| {
+        if id.contains("vit-mae") {
+            "CC-BY-NC-4.0 (facebook/vit-mae weights: non-commercial)".into()
+        } else {
+            "unknown: see the model card".into()
+        }
+    });
+    let info = ModelInfo {
+        id: id.clone(),
+        source: dir.display().to_string(),
+        sha256: sha256_file(&dir.join("model.safetensors")),
+        learned: true,
+        licence,
+        untrained,
+        parameters: Some(cfg.parameter_count()),
+        config: Some(cfg),
+    };
+    Ok((Arc::new(MaePredictor::new(mae, id)), info))
+}
+
+/// Builds the state around an already loaded predictor (tests pass tiny models here).
+pub fn build_state(
+    config: ServerConfig,
+    predictor: Arc<dyn MapPredictor>,
+    model: ModelInfo,
+) -> SharedState {
+    let engine = Engine::start(
+        predictor,
+        EngineConfig {
+            workers: config.workers,
+            max_batch: config.max_batch,
+            queue_depth: config.queue_depth,
+        },
+    );
+    Arc::new(AppState {
+        engine,
+        limits: DecodeLimits {
+            max_pixels: config.max_pixels,
+        },
+        permits: Arc::new(Semaphore::new(config.max_concurrent.max(1))),
+        model,
+        metrics: metrics::handle(),
+        started: Instant::now(),
+        config,
+    })
+}
+
+async fn require_key(State(st): State<SharedState>, req: Request, next: Next) -> Response {
+    if let Some(key) = &st.config.api_key {
+        let h = req.headers();
+        let bearer = h
+            .get(axum::http::header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "));
+        let plain = h.get("x-api-key").and_then(|v| v.to_str().ok());
+        if bearer != Some(key.as_str()) && plain != Some(key.as_str()) {
+            return ApiError::Unauthorized.into_response();
+        }
+    }
+    next.run(req).await
+}
+
+async fn not_found() -> ApiError {
+    ApiError::NotFound("no such endpoint; see /docs".into())
+}
+
+fn panic_response(_: Box<dyn std::any::Any + Send + 'static>) -> Response {
+    ApiError::Internal("a handler panicked".into()).into_response()
+}
+
+/// The full router. The state is attached here (not per connection), so limits are global.
+pub fn router(state: SharedState) -> Router {
+    let api = Router::new()
+        .route("/v1/inpaint", post(routes::predict::inpaint))
+        .route("/v1/uncertainty", post(routes::predict::uncertainty))
+        .route("/v1/occupancy/predict", post(routes::predict::occupancy))
+        .route_layer(middleware::from_fn_with_state(state.clone(), require_key));
+    let open = Router::new()
+        .route("/health", get(routes::probe::health))
+        .route("/live", get(routes::probe::live))
+        .route("/info", get(routes::probe::info))
+        .route("/metrics", get(routes::probe::metrics));
+    Router::new()
+        .merge(api)
+        .merge(open)
+        .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::document()))
+        .fallback(not_found)
+        .layer(DefaultBodyLimit::max(state.config.payload_limit))
+        .layer(CatchPanicLayer::custom(panic_response))
+        .layer(TraceLayer::new_for_http())
+        .with_state(state)
+}
+
+/// Resolves on SIGTERM or Ctrl-C.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! { _ = ctrl_c => {}, _ = term => {} }
+}
+
+/// Loads, warms up, binds and serves until `shutdown` resolves; then stops admitting, lets
+/// in-flight requests finish and drains the queue.
+pub async fn serve(
+    config: ServerConfig,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+    on_bound: impl FnOnce(std::net::SocketAddr),
+) -> Result<(), StartError> {
+    let addr = config.addr().map_err(StartError::Config)?;
+    let (predictor, info) = load_predictor(config.model.as_deref())?;
+    if info.untrained {
+        tracing::warn!(model = %info.id, "serving UNTRAINED placeholder weights: predictions are not meaningful");
+    }
+    let state = build_state(config, predictor, info);
+    let warm = state
+        .engine
+        .warm_up()
+        .await
+        .map_err(|e| StartError::WarmUp(e.to_string()))?;
+    tracing::info!(model = %state.model.id, warm_up_ms = warm.as_millis() as u64, "model ready");
+    let listener = tokio::net::TcpListener::bind(addr)
+        .await
+        .map_err(|source| StartError::Bind {
+            addr: addr.to_string(),
+            source,
+        })?;
+    let bound = listener.local_addr().map_err(|source| StartError::Bind {
+        addr: addr.to_string(),
+        source,
+    })?;
+    tracing::info!(%bound, "listening");
+    on_bound(bound);
+    let engine = state.engine.clone();
+    let app = router(state);
+    let drain_engine = engine.clone();
+    let result = axum::serve(listener, app)
+        .with_graceful_shutdown(async move {
+            shutdown.await;
+            tracing::info!("shutting down: no new requests, finishing the queue");
+            drain_engine.close();
+        })
+        .await;
+    let _ = tokio::task::spawn_blocking(move || engine.join()).await;
+    result.map_err(|source| StartError::Bind {
+        addr: addr.to_string(),
+        source,
+    })
+}

@@ -1,0 +1,3 @@
+//! One module per endpoint family.
+pub mod predict;
+pub mod probe;
