@@ -367,30 +367,46 @@ fn gaussian_taps() -> [f64; SSIM_WIN] {
     taps
 }
 
+/// Source index of every position of an axis of length `n` padded by [`SSIM_RADIUS`] on both
+/// sides under reflect padding: entry `j` is the sample that padded position `j - 5` reads, so
+/// output `i` reads entries `i ..= i + 10`. Computed once per axis so that the filter loops do no
+/// modular arithmetic.
+fn padded_sources(n: usize) -> Vec<usize> {
+    (0..n + 2 * SSIM_RADIUS)
+        .map(|j| reflect(j as isize - SSIM_RADIUS as isize, n))
+        .collect()
+}
+
 /// Separable Gaussian filter with reflect padding: along y (array axis 0) first, then x, the
-/// order scipy's `gaussian_filter` uses.
-fn gaussian_filter(src: &[f64], w: usize, h: usize, taps: &[f64; SSIM_WIN]) -> Vec<f64> {
-    let r = SSIM_RADIUS as isize;
-    let mut tmp = vec![0.0; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (k, t) in taps.iter().enumerate() {
-                let yy = reflect(y as isize + k as isize - r, h);
-                acc += t * src[yy * w + x];
+/// order scipy's `gaussian_filter` uses. `rows`/`cols` come from [`padded_sources`].
+fn gaussian_filter(
+    src: &[f64],
+    w: usize,
+    rows: &[usize],
+    cols: &[usize],
+    taps: &[f64; SSIM_WIN],
+) -> Vec<f64> {
+    // Along y: whole source rows are accumulated, which vectorises.
+    let mut tmp = vec![0.0; src.len()];
+    for (y, out_row) in tmp.chunks_exact_mut(w).enumerate() {
+        for (k, &t) in taps.iter().enumerate() {
+            let sy = rows[y + k];
+            for (o, &v) in out_row.iter_mut().zip(&src[sy * w..(sy + 1) * w]) {
+                *o += t * v;
             }
-            tmp[y * w + x] = acc;
         }
     }
-    let mut out = vec![0.0; w * h];
-    for y in 0..h {
-        let row = &tmp[y * w..(y + 1) * w];
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (k, t) in taps.iter().enumerate() {
-                acc += t * row[reflect(x as isize + k as isize - r, w)];
+    // Along x: each row is copied into a padded buffer so the taps read contiguous memory.
+    let mut padded = vec![0.0; w + 2 * SSIM_RADIUS];
+    let mut out = vec![0.0; src.len()];
+    for (out_row, in_row) in out.chunks_exact_mut(w).zip(tmp.chunks_exact(w)) {
+        for (p, &sx) in padded.iter_mut().zip(cols) {
+            *p = in_row[sx];
+        }
+        for (k, &t) in taps.iter().enumerate() {
+            for (o, &v) in out_row.iter_mut().zip(&padded[k..k + w]) {
+                *o += t * v;
             }
-            out[y * w + x] = acc;
         }
     }
     out
@@ -407,15 +423,18 @@ pub fn ssim_map(a: &RgbImage, b: &RgbImage) -> Result<SsimMap, ScoringError> {
         });
     }
     let taps = gaussian_taps();
+    let (rows, cols) = (padded_sources(h), padded_sources(w));
+    let filter = |src: &[f64]| gaussian_filter(src, w, &rows, &cols, &taps);
     let channel = |c: usize| {
         let x: Vec<f64> = a.pixels().map(|p| p.0[c] as f64).collect();
         let y: Vec<f64> = b.pixels().map(|p| p.0[c] as f64).collect();
-        let prod = |u: &[f64], v: &[f64]| -> Vec<f64> { u.iter().zip(v).map(|(p, q)| p * q).collect() };
-        let ux = gaussian_filter(&x, w, h, &taps);
-        let uy = gaussian_filter(&y, w, h, &taps);
-        let uxx = gaussian_filter(&prod(&x, &x), w, h, &taps);
-        let uyy = gaussian_filter(&prod(&y, &y), w, h, &taps);
-        let uxy = gaussian_filter(&prod(&x, &y), w, h, &taps);
+        let prod =
+            |u: &[f64], v: &[f64]| -> Vec<f64> { u.iter().zip(v).map(|(p, q)| p * q).collect() };
+        let ux = filter(&x);
+        let uy = filter(&y);
+        let uxx = filter(&prod(&x, &x));
+        let uyy = filter(&prod(&y, &y));
+        let uxy = filter(&prod(&x, &y));
         (0..w * h)
             .map(|i| {
                 let vx = uxx[i] - ux[i] * ux[i];
@@ -601,8 +620,8 @@ mod tests {
         let s = label_scores(&pred, &truth, Some(&region)).unwrap();
         assert_eq!(s.pixels, 4);
         assert!(close(s.miou, 1.0, 1e-15) && close(s.pixel_accuracy, 1.0, 1e-15));
-        // Region of just the two errors: accuracy 0; Free IoU 0/2 (truth at (0,0)? no: region
-        // holds (2,0) truth X pred F and (1,1) truth O pred X).
+        // Region of just the two errors, (2,0) truth X pred F and (1,1) truth O pred X: every
+        // class present has an empty intersection.
         let region = [false, false, true, false, true, false];
         let s = label_scores(&pred, &truth, Some(&region)).unwrap();
         assert_eq!(s.pixels, 2);
@@ -659,10 +678,18 @@ mod tests {
         let m = mse(&a, &b, None).unwrap();
         assert!(close(m, 100.0 / 12.0, 1e-12));
         let p = psnr(&a, &b, None).unwrap();
-        assert!(close(p, 10.0 * (255.0f64 * 255.0 * 12.0 / 100.0).log10(), 1e-12));
+        assert!(close(
+            p,
+            10.0 * (255.0f64 * 255.0 * 12.0 / 100.0).log10(),
+            1e-12
+        ));
         // Over the one differing pixel only: 100 / 3.
         let region = [false, true, false, false];
-        assert!(close(mse(&a, &b, Some(&region)).unwrap(), 100.0 / 3.0, 1e-12));
+        assert!(close(
+            mse(&a, &b, Some(&region)).unwrap(),
+            100.0 / 3.0,
+            1e-12
+        ));
         let region = [true, false, true, true];
         assert_eq!(mse(&a, &b, Some(&region)).unwrap(), 0.0);
         assert_eq!(psnr(&a, &b, Some(&region)).unwrap(), PSNR_CAP_DB);
@@ -671,7 +698,11 @@ mod tests {
     fn textured(w: u32, h: u32, salt: u32) -> RgbImage {
         RgbImage::from_fn(w, h, |x, y| {
             let v = (x * 37 + y * 91 + salt * 13) ^ (x * y + salt);
-            image::Rgb([(v % 251) as u8, ((v / 3) % 256) as u8, ((x * 8 + y * 5) % 256) as u8])
+            image::Rgb([
+                (v % 251) as u8,
+                ((v / 3) % 256) as u8,
+                ((x * 8 + y * 5) % 256) as u8,
+            ])
         })
     }
 
@@ -789,28 +820,58 @@ mod tests {
 
             let whole = image_scores(&a, &b, None).unwrap();
             let want = num(case, "ssim");
-            assert!(close(whole.ssim, want, 1e-6), "{name}: ssim {} vs {want}", whole.ssim);
+            assert!(
+                close(whole.ssim, want, 1e-6),
+                "{name}: ssim {} vs {want}",
+                whole.ssim
+            );
             let want = num(case, "mse");
-            assert!(rel_close(whole.mse, want, 1e-9), "{name}: mse {} vs {want}", whole.mse);
+            assert!(
+                rel_close(whole.mse, want, 1e-9),
+                "{name}: mse {} vs {want}",
+                whole.mse
+            );
             let want = num(case, "psnr");
-            assert!(rel_close(whole.psnr, want, 1e-9), "{name}: psnr {} vs {want}", whole.psnr);
+            assert!(
+                rel_close(whole.psnr, want, 1e-9),
+                "{name}: psnr {} vs {want}",
+                whole.psnr
+            );
 
             let part = image_scores(&a, &b, Some(&region)).unwrap();
             let want = num(case, "ssim_region");
-            assert!(close(part.ssim, want, 1e-6), "{name}: region ssim {} vs {want}", part.ssim);
+            assert!(
+                close(part.ssim, want, 1e-6),
+                "{name}: region ssim {} vs {want}",
+                part.ssim
+            );
             let want = num(case, "mse_region");
-            assert!(rel_close(part.mse, want, 1e-9), "{name}: region mse {} vs {want}", part.mse);
+            assert!(
+                rel_close(part.mse, want, 1e-9),
+                "{name}: region mse {} vs {want}",
+                part.mse
+            );
             let want = num(case, "psnr_region");
-            assert!(rel_close(part.psnr, want, 1e-9), "{name}: region psnr {} vs {want}", part.psnr);
+            assert!(
+                rel_close(part.psnr, want, 1e-9),
+                "{name}: region psnr {} vs {want}",
+                part.psnr
+            );
 
             if case.get("miou_whole").is_some() {
                 let pred = ClassMap::from_rgb_nearest(&b);
                 let truth = ClassMap::from_rgb_nearest(&a);
                 let s = label_scores(&pred, &truth, None).unwrap();
-                assert!(close(s.miou, num(case, "miou_whole"), 1e-12), "{name}: miou");
+                assert!(
+                    close(s.miou, num(case, "miou_whole"), 1e-12),
+                    "{name}: miou"
+                );
                 assert!(close(s.pixel_accuracy, num(case, "accuracy_whole"), 1e-12));
                 let s = label_scores(&pred, &truth, Some(&region)).unwrap();
-                assert!(close(s.miou, num(case, "miou_region"), 1e-12), "{name}: region miou");
+                assert!(
+                    close(s.miou, num(case, "miou_region"), 1e-12),
+                    "{name}: region miou"
+                );
                 assert!(close(s.pixel_accuracy, num(case, "accuracy_region"), 1e-12));
             }
         }
@@ -836,7 +897,10 @@ mod tests {
         assert_eq!((odd.q1, odd.q3), (1.0, 7.0));
 
         let one = summarize(&[3.5]).unwrap();
-        assert_eq!((one.mean, one.std, one.median, one.iqr), (3.5, 0.0, 3.5, 0.0));
+        assert_eq!(
+            (one.mean, one.std, one.median, one.iqr),
+            (3.5, 0.0, 3.5, 0.0)
+        );
         assert_eq!(one.std_sample, None);
 
         assert_eq!(summarize(&[]), Err(ScoringError::EmptySample));
