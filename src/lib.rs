@@ -10,4 +10,6 @@ pub mod mapio;
 pub mod model;
 pub mod planning;
 pub mod predictor;
+pub mod procgen;
+pub mod scoring;
 pub mod server;

@@ -28,7 +28,6 @@ use super::routes::{predict, probe};
         MapRequest,
         MapServerPayload,
         GridAnswer,
-        predict::PredictRequest,
         predict::InpaintResponse,
         predict::UncertaintyResponse,
         predict::MaskReport,

@@ -45,6 +45,15 @@ pub struct MapRequest {
     /// Occupancy thresholds for grids (percent; ROS map_server trinary defaults).
     #[schema(value_type = Option<Object>)]
     pub thresholds: Option<Thresholds>,
+    /// Uncertainty only: samples (2..=32, default 8).
+    pub n: Option<usize>,
+    /// Uncertainty only: noise standard deviation in unit pixel range (default 0.05, max 0.5).
+    pub sigma: Option<f32>,
+    /// Uncertainty only: noise seed (default 0); same request + seed = same answer.
+    pub seed: Option<u64>,
+    /// Uncertainty only: also return the variance as a JSON array (it is always in `variance_f32`).
+    #[serde(default)]
+    pub variance_as_array: bool,
 }
 
 /// A decoded request map, with what is needed to answer in the caller's format.

@@ -81,21 +81,9 @@ impl ImageQuery {
     }
 }
 
-/// JSON body of `/v1/inpaint` and `/v1/uncertainty`.
-#[derive(Debug, Clone, Deserialize, ToSchema)]
-pub struct PredictRequest {
-    #[serde(flatten)]
-    pub map: MapRequest,
-    /// Uncertainty only: samples (2..=32, default 8).
-    pub n: Option<usize>,
-    /// Uncertainty only: noise standard deviation in unit pixel range (default 0.05, max 0.5).
-    pub sigma: Option<f32>,
-    /// Uncertainty only: noise seed (default 0); same request + seed = same answer.
-    pub seed: Option<u64>,
-    /// Uncertainty only: also return the variance as a JSON array (it is always in `variance_f32`).
-    #[serde(default)]
-    pub variance_as_array: bool,
-}
+/// JSON body of `/v1/inpaint` and `/v1/uncertainty` (the uncertainty fields are ignored by
+/// `/v1/inpaint`).
+pub type PredictRequest = MapRequest;
 
 /// What the service did with the map: the effective patch mask of each frame and the framing.
 #[derive(Debug, Clone, Serialize, ToSchema)]
@@ -218,20 +206,14 @@ fn parse_body<T: serde::de::DeserializeOwned>(
 }
 
 fn bare(map: MapRequest) -> PredictRequest {
-    PredictRequest {
-        map,
-        n: None,
-        sigma: None,
-        seed: None,
-        variance_as_array: false,
-    }
+    map
 }
 
 /// Predict the unknown part of a map.
 #[utoipa::path(post, path = "/v1/inpaint", tag = "predict",
     params(ImageQuery),
     request_body(content(
-        (PredictRequest = "application/json"),
+        (MapRequest = "application/json"),
         (Vec<u8> = "image/png")
     )),
     responses(
@@ -252,7 +234,7 @@ pub async fn inpaint(
     let s = st.clone();
     st.run("inpaint", async move {
         let (req, is_bare) = parse_body(&body, &q, bare)?;
-        let loaded = load(&s, &req.map, is_bare.then_some(&body.bytes[..]))?;
+        let loaded = load(&s, &req, is_bare.then_some(&body.bytes[..]))?;
         let out = inference::inpaint(&s.engine, &loaded.prepared).await?;
         let palette = loaded.map.decoded.palette.clone();
         let labels = match &palette {
@@ -315,7 +297,7 @@ pub async fn inpaint(
 #[utoipa::path(post, path = "/v1/uncertainty", tag = "predict",
     params(ImageQuery),
     request_body(content(
-        (PredictRequest = "application/json"),
+        (MapRequest = "application/json"),
         (Vec<u8> = "image/png")
     )),
     responses(
@@ -343,7 +325,7 @@ pub async fn uncertainty(
             seed: req.seed.unwrap_or(0),
         };
         params.validate(s.engine.config().max_batch)?;
-        let loaded = load(&s, &req.map, is_bare.then_some(&body.bytes[..]))?;
+        let loaded = load(&s, &req, is_bare.then_some(&body.bytes[..]))?;
         let u = inference::uncertainty(&s.engine, &loaded.prepared, &params).await?;
         let (w, h) = (
             u.mean_composite.width() as usize,
@@ -386,14 +368,6 @@ pub async fn uncertainty(
     .await
 }
 
-/// Body of `/v1/occupancy/predict`: a bare OccupancyGrid, or a map request with options.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(untagged)]
-enum OccupancyBody {
-    Grid(OccupancyGrid),
-    Request(Box<MapRequest>),
-}
-
 /// ROS in, ROS out: the same OccupancyGrid (or map_server pair) with unknown cells predicted.
 #[utoipa::path(post, path = "/v1/occupancy/predict", tag = "predict",
     request_body(content = Object, description = "a nav_msgs/OccupancyGrid JSON, or {occupancy_grid | map_server, mask, threshold, thresholds}", content_type = "application/json"),
@@ -406,16 +380,19 @@ enum OccupancyBody {
 pub async fn occupancy(State(st): State<SharedState>, body: Body) -> Response {
     let s = st.clone();
     st.run("occupancy", async move {
-        let parsed: OccupancyBody = body.json()?;
-        let (req, bare_grid) = match parsed {
-            OccupancyBody::Grid(g) => (
-                MapRequest {
-                    occupancy_grid: Some(g),
-                    ..MapRequest::default()
-                },
-                true,
-            ),
-            OccupancyBody::Request(r) => (*r, false),
+        // A bare grid (has `info` and `data`) or a request object; parsed by shape so that
+        // serde's message names the field at fault.
+        let value: serde_json::Value = body.json()?;
+        let bare_grid = value.get("info").is_some() && value.get("data").is_some();
+        let req = if bare_grid {
+            let grid: OccupancyGrid = serde_json::from_value(value)
+                .map_err(|e| ApiError::Validation(format!("invalid OccupancyGrid: {e}")))?;
+            MapRequest {
+                occupancy_grid: Some(grid),
+                ..MapRequest::default()
+            }
+        } else {
+            serde_json::from_value(value).map_err(|e| ApiError::Validation(format!("invalid request: {e}")))?
         };
         if req.image.is_some() {
             return Err(ApiError::Validation(

@@ -1,0 +1,116 @@
+//! Shared test scaffolding: a tiny random MAE at the service's 224 px / 16 px geometry, the
+//! router around it, and small maps.
+#![allow(dead_code)]
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use axum::Router;
+use image::RgbImage;
+use mapmae::grid::{Class, ClassMap};
+use mapmae::model::{weights, MaeConfig};
+use mapmae::server::{self, ServerConfig};
+use std::path::PathBuf;
+use std::sync::OnceLock;
+use tower::ServiceExt;
+
+/// A minute model with the service's geometry (224 px maps, 16 px patches).
+pub fn tiny_config() -> MaeConfig {
+    MaeConfig {
+        hidden_size: 32,
+        num_hidden_layers: 1,
+        num_attention_heads: 2,
+        intermediate_size: 64,
+        decoder_hidden_size: 32,
+        decoder_num_hidden_layers: 1,
+        decoder_num_attention_heads: 2,
+        decoder_intermediate_size: 64,
+        ..MaeConfig::small_map()
+    }
+}
+
+/// Directory of the tiny random checkpoint, written once per test binary.
+pub fn tiny_model_dir() -> PathBuf {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("mapmae-test-model-{}", std::process::id()));
+        weights::write_random_checkpoint(&dir, &tiny_config(), 42).expect("write tiny model");
+        dir
+    })
+    .clone()
+}
+
+pub fn config() -> ServerConfig {
+    let mut c = ServerConfig::for_model(tiny_model_dir().display().to_string());
+    c.port = 0;
+    c
+}
+
+pub async fn app_with(config: ServerConfig) -> (Router, server::SharedState) {
+    let (p, info) = server::load_predictor(config.model.as_deref()).expect("load model");
+    let state = server::build_state(config, p, info);
+    state.engine.warm_up().await.expect("warm up");
+    (server::router(state.clone()), state)
+}
+
+pub async fn app() -> Router {
+    app_with(config()).await.0
+}
+
+/// A 224x224 floor: outside border, walls, two rooms and a door.
+pub fn floor_map() -> ClassMap {
+    let mut m = ClassMap::filled(224, 224, Class::Outside);
+    for y in 20..204 {
+        for x in 20..204 {
+            let wall = y < 23 || y >= 201 || x < 23 || x >= 201 || (x >= 110 && x < 113 && !(100..130).contains(&y));
+            m.set(x, y, if wall { Class::Occupied } else { Class::Free });
+        }
+    }
+    m
+}
+
+pub fn png(img: &RgbImage) -> Vec<u8> {
+    mapmae::mapio::encode::encode_png_rgb(img).unwrap()
+}
+
+pub fn b64(bytes: &[u8]) -> String {
+    mapmae::mapio::encode::base64_encode(bytes)
+}
+
+pub async fn send(app: &Router, req: Request<Body>) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
+    let resp = app.clone().oneshot(req).await.expect("infallible router");
+    let status = resp.status();
+    let headers = resp.headers().clone();
+    let body = axum::body::to_bytes(resp.into_body(), usize::MAX).await.unwrap().to_vec();
+    (status, headers, body)
+}
+
+pub fn post_json(uri: &str, body: &serde_json::Value) -> Request<Body> {
+    Request::post(uri)
+        .header("content-type", "application/json")
+        .body(Body::from(serde_json::to_vec(body).unwrap()))
+        .unwrap()
+}
+
+pub fn post_bytes(uri: &str, content_type: &str, body: Vec<u8>) -> Request<Body> {
+    Request::post(uri)
+        .header("content-type", content_type)
+        .body(Body::from(body))
+        .unwrap()
+}
+
+pub fn get(uri: &str) -> Request<Body> {
+    Request::get(uri).body(Body::empty()).unwrap()
+}
+
+/// Asserts the one JSON error shape and returns its error_type.
+pub fn error_type(body: &[u8]) -> String {
+    let v: serde_json::Value = serde_json::from_slice(body)
+        .unwrap_or_else(|_| panic!("error body is not JSON: {}", String::from_utf8_lossy(body)));
+    assert!(v["error"].as_str().is_some_and(|s| !s.is_empty()), "no error message: {v}");
+    v["error_type"].as_str().expect("error_type").to_string()
+}
+
+pub fn decode_png(b64: &str) -> RgbImage {
+    let bytes = mapmae::mapio::encode::base64_decode(b64).unwrap();
+    image::load_from_memory(&bytes).unwrap().to_rgb8()
+}
