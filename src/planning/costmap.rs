@@ -58,7 +58,10 @@ pub enum UnknownPolicy {
     Free,
     Lethal,
     Predicted,
-    PredictedWithPenalty { threshold: f32, penalty: f32 },
+    PredictedWithPenalty {
+        threshold: f32,
+        penalty: f32,
+    },
 }
 
 impl UnknownPolicy {
@@ -197,7 +200,8 @@ impl<'a> CostmapInput<'a> {
     }
 
     pub(crate) fn is_known(&self, i: usize) -> bool {
-        self.known.is_none_or(|k| k.get(i).copied().unwrap_or(false))
+        self.known
+            .is_none_or(|k| k.get(i).copied().unwrap_or(false))
     }
 }
 
@@ -271,7 +275,12 @@ impl Costmap {
             base.push(b);
         }
         let lethal: Vec<bool> = base.iter().map(|b| *b == Base::Lethal).collect();
-        let dist = lethal_distance(&lethal, w, h, params.inflation_radius.max(params.inscribed_radius));
+        let dist = lethal_distance(
+            &lethal,
+            w,
+            h,
+            params.inflation_radius.max(params.inscribed_radius),
+        );
         let penalty = match params.unknown {
             UnknownPolicy::PredictedWithPenalty { penalty, .. } => penalty,
             _ => 0.0,
@@ -389,7 +398,11 @@ fn lethal_distance(lethal: &[bool], w: usize, h: usize, radius: f32) -> Vec<f32>
         let (x, y) = ((i % w) as i64, (i / w) as i64);
         let border = [(1, 0), (-1, 0), (0, 1), (0, -1)].iter().any(|&(dx, dy)| {
             let (nx, ny) = (x + dx, y + dy);
-            nx >= 0 && ny >= 0 && nx < w as i64 && ny < h as i64 && !lethal[ny as usize * w + nx as usize]
+            nx >= 0
+                && ny >= 0
+                && nx < w as i64
+                && ny < h as i64
+                && !lethal[ny as usize * w + nx as usize]
         });
         if !border || r == 0 {
             continue;
@@ -407,7 +420,13 @@ fn lethal_distance(lethal: &[bool], w: usize, h: usize, radius: f32) -> Vec<f32>
         }
     }
     d2.into_iter()
-        .map(|v| if v == u64::MAX { f32::INFINITY } else { (v as f32).sqrt() })
+        .map(|v| {
+            if v == u64::MAX {
+                f32::INFINITY
+            } else {
+                (v as f32).sqrt()
+            }
+        })
         .collect()
 }
 

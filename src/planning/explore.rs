@@ -1,0 +1,756 @@
+//! The paper's four multi-robot exploration strategies as one pure step function.
+//!
+//! A step takes what the team knows and returns one target cell per robot; the caller moves the
+//! robots (see [`super::sim`]) and calls again. Nothing is remembered between calls: the previous
+//! cluster centres and phase come back in through [`ExploreState`].
+//!
+//! Shared rules:
+//! - A cell is **blocked** when it is explored and its class is Occupied or Outside. Unexplored
+//!   cells are unknown, whatever `known` holds there.
+//! - A cell is **reachable** when an 8-connected, no-corner-cutting walk over non-blocked cells
+//!   leads to it from a robot (unknown counts as open, as for an optimistic planner). Only
+//!   reachable cells become targets, so a region walled off from every robot cannot hold the team
+//!   forever.
+//! - Robot cells are never targets. Hence targets are pairwise distinct whenever the robots stand
+//!   on distinct cells (a robot with nothing to do holds its cell).
+//!
+//! Algorithms:
+//! - **Lawnmower**: [`super::lawnmower`] strips over the non-blocked cells, robot `i` on strip `i`
+//!   (left to right); each robot's target is, in the first tile of its serpentine that still has
+//!   an unexplored cell reachable from it, that cell nearest the tile centre. `centres` are those
+//!   tile centres. Done when no robot has such a tile.
+//! - **KMeans-U**: k-means (k = number of robots) over the reachable unexplored cells; the
+//!   targets are the clusters' medoid cells, assigned to robots by [`super::assign`].
+//! - **KMeans-U2**: as KMeans-U over the reachable unexplored cells plus the explored free cells
+//!   whose variance is above `variance_threshold` (default 0: "non-zero variance").
+//! - **KMeans-R**: KMeans-U until the centres have stabilised; from then on (phase `Return`) every
+//!   robot heads for the map centre: robots are assigned to the `n` reachable non-blocked cells
+//!   nearest the map centre, so they gather there without sharing a cell. Done when every robot
+//!   stands on its return cell.
+//!
+//! Centres have **stabilised** when there are as many as before and, matched one to one with the
+//! previous centres at minimum total distance, none moved more than `stable_tol` pixels. KMeans-U
+//! and -U2 are **done** when the centres have stabilised or no candidate cell is left (full
+//! coverage of what the robots can reach); KMeans-R enters `Return` at that point instead.
+//!
+//! At most [`MAX_KMEANS_POINTS`] candidates are clustered: a larger set is thinned by a fixed
+//! stride, which bounds the latency of a step on a 224x224 map without changing the centres much.
+
+use super::assign::{assign_min_cost, assign_robots, AssignDistance};
+use super::cell::{check_len, check_map, offset, Cell, Point, MOVES};
+use super::costmap::{Costmap, CostmapInput, CostmapParams, UnknownPolicy};
+use super::error::PlanError;
+use super::kmeans::{kmeans, KMeansParams};
+use super::lawnmower::{split_strips, sweep};
+use crate::grid::{Class, ClassMap};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// Largest team accepted by one step.
+pub const MAX_ROBOTS: usize = 64;
+/// Candidates beyond this are thinned before clustering.
+pub const MAX_KMEANS_POINTS: usize = 16_384;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ExploreAlgorithm {
+    #[serde(rename = "lawnmower")]
+    Lawnmower,
+    #[serde(rename = "kmeans_u")]
+    KMeansU,
+    #[serde(rename = "kmeans_r")]
+    KMeansR,
+    #[serde(rename = "kmeans_u2")]
+    KMeansU2,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ExplorePhase {
+    #[default]
+    Explore,
+    Return,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ExploreParams {
+    pub algorithm: ExploreAlgorithm,
+    /// Side of the square sensor footprint, pixels: the lawnmower's sweep spacing.
+    pub footprint: usize,
+    pub seed: u64,
+    pub kmeans_max_iter: usize,
+    pub kmeans_tol: f64,
+    /// Largest centre move, in pixels, that still counts as stable.
+    pub stable_tol: f64,
+    pub variance_threshold: f32,
+    /// Robot-to-target cost; `PathLength` plans on the explored map with unknown as free and no
+    /// inflation.
+    pub distance: AssignDistance,
+}
+
+impl Default for ExploreParams {
+    fn default() -> Self {
+        ExploreParams {
+            algorithm: ExploreAlgorithm::KMeansU,
+            footprint: 48,
+            seed: 0,
+            kmeans_max_iter: 100,
+            kmeans_tol: 1e-3,
+            stable_tol: 1.0,
+            variance_threshold: 0.0,
+            distance: AssignDistance::Euclidean,
+        }
+    }
+}
+
+/// What the team knows at the start of a step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExploreState {
+    /// Observed classes; read only where `explored` is true.
+    pub known: ClassMap,
+    pub explored: Vec<bool>,
+    pub robots: Vec<Cell>,
+    /// The `centres` of the previous decision (empty on the first step).
+    pub prev_centres: Vec<Point>,
+    /// The `phase` of the previous decision.
+    pub phase: ExplorePhase,
+    /// Per-pixel predictive variance, needed by KMeans-U2.
+    pub variance: Option<Vec<f32>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExploreDecision {
+    /// One per robot, in the robots' order.
+    pub targets: Vec<Cell>,
+    pub centres: Vec<Point>,
+    /// Index into `centres` of each robot's target, `None` for a robot holding its cell.
+    pub assignment: Vec<Option<usize>>,
+    pub stabilised: bool,
+    pub done: bool,
+    pub phase: ExplorePhase,
+    /// Largest matched centre move since the previous step, when one could be measured.
+    pub centre_shift: Option<f64>,
+    /// Cells the strategy considered (clustered, or pending in strips).
+    pub candidates: usize,
+}
+
+impl ExploreParams {
+    pub fn validate(&self, width: usize, height: usize) -> Result<(), PlanError> {
+        if self.footprint == 0 || self.footprint > width.min(height) {
+            return Err(PlanError::invalid(format!(
+                "footprint must be 1..={} pixels for a {width}x{height} map, got {}",
+                width.min(height),
+                self.footprint
+            )));
+        }
+        if !(self.stable_tol.is_finite() && self.stable_tol >= 0.0) {
+            return Err(PlanError::invalid(format!(
+                "stable_tol must be finite and >= 0, got {}",
+                self.stable_tol
+            )));
+        }
+        if !self.variance_threshold.is_finite() {
+            return Err(PlanError::invalid(format!(
+                "variance_threshold must be finite, got {}",
+                self.variance_threshold
+            )));
+        }
+        self.kmeans(1).validate()
+    }
+
+    fn kmeans(&self, k: usize) -> KMeansParams {
+        KMeansParams {
+            k,
+            seed: self.seed,
+            max_iter: self.kmeans_max_iter,
+            tol: self.kmeans_tol,
+        }
+    }
+}
+
+impl ExploreState {
+    pub fn validate(&self, params: &ExploreParams) -> Result<(), PlanError> {
+        check_map("known map", &self.known)?;
+        let (w, h) = (self.known.width, self.known.height);
+        check_len("explored mask", self.explored.len(), w * h)?;
+        if self.robots.is_empty() || self.robots.len() > MAX_ROBOTS {
+            return Err(PlanError::invalid(format!(
+                "need 1..={MAX_ROBOTS} robots, got {}",
+                self.robots.len()
+            )));
+        }
+        for (i, &r) in self.robots.iter().enumerate() {
+            r.check(&format!("robot {i}"), w, h)?;
+            if self.is_blocked(r.index(w)) {
+                return Err(PlanError::RobotBlocked { robot: i, cell: r });
+            }
+        }
+        if self.prev_centres.len() > MAX_ROBOTS
+            || self
+                .prev_centres
+                .iter()
+                .any(|p| !(p.x.is_finite() && p.y.is_finite()))
+        {
+            return Err(PlanError::invalid(format!(
+                "previous centres must be at most {MAX_ROBOTS} finite points"
+            )));
+        }
+        if let Some(v) = &self.variance {
+            check_len("variance", v.len(), w * h)?;
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(PlanError::invalid(format!(
+                    "variance at pixel {i} is {} (must be finite)",
+                    v[i]
+                )));
+            }
+        } else if params.algorithm == ExploreAlgorithm::KMeansU2 {
+            return Err(PlanError::invalid("kmeans_u2 needs a per-pixel variance"));
+        }
+        if params.algorithm == ExploreAlgorithm::Lawnmower && self.robots.len() > w {
+            return Err(PlanError::invalid(format!(
+                "lawnmower needs at most one robot per column ({w}), got {}",
+                self.robots.len()
+            )));
+        }
+        Ok(())
+    }
+
+    fn is_blocked(&self, i: usize) -> bool {
+        self.explored[i] && self.known.data[i] != Class::Free
+    }
+}
+
+/// Cells an 8-connected, no-corner-cutting walk over non-`blocked` cells reaches from `sources`.
+pub(crate) fn reachable(blocked: &[bool], w: usize, h: usize, sources: &[Cell]) -> Vec<bool> {
+    let mut seen = vec![false; w * h];
+    let mut queue = VecDeque::new();
+    for &s in sources {
+        let i = s.index(w);
+        if !blocked[i] && !seen[i] {
+            seen[i] = true;
+            queue.push_back(s);
+        }
+    }
+    while let Some(c) = queue.pop_front() {
+        for &d in &MOVES {
+            let Some(n) = offset(c, d, w, h) else {
+                continue;
+            };
+            let ni = n.index(w);
+            if seen[ni] || blocked[ni] {
+                continue;
+            }
+            if d.0 != 0 && d.1 != 0 && (blocked[n.y * w + c.x] || blocked[c.y * w + n.x]) {
+                continue;
+            }
+            seen[ni] = true;
+            queue.push_back(n);
+        }
+    }
+    seen
+}
+
+/// Largest matched move between two centre sets, `None` when they cannot be matched.
+fn centre_shift(prev: &[Point], cur: &[Point]) -> Result<Option<f64>, PlanError> {
+    if prev.is_empty() || prev.len() != cur.len() {
+        return Ok(None);
+    }
+    let costs: Vec<f64> = prev
+        .iter()
+        .flat_map(|p| cur.iter().map(move |c| p.dist(*c).min(1e9)))
+        .collect();
+    let a = assign_min_cost(&costs, prev.len(), cur.len())?;
+    Ok(Some(
+        a.target_of
+            .iter()
+            .enumerate()
+            .filter_map(|(i, t)| t.map(|j| costs[i * cur.len() + j]))
+            .fold(0.0, f64::max),
+    ))
+}
+
+pub fn explore_step(
+    state: &ExploreState,
+    params: &ExploreParams,
+) -> Result<ExploreDecision, PlanError> {
+    let (w, h) = (state.known.width, state.known.height);
+    params.validate(w, h)?;
+    state.validate(params)?;
+    let blocked: Vec<bool> = (0..w * h).map(|i| state.is_blocked(i)).collect();
+    match params.algorithm {
+        ExploreAlgorithm::Lawnmower => lawnmower_step(state, params, &blocked),
+        ExploreAlgorithm::KMeansR if state.phase == ExplorePhase::Return => {
+            return_step(state, params, &blocked, state.prev_centres.clone(), None)
+        }
+        _ => kmeans_step(state, params, &blocked),
+    }
+}
+
+fn lawnmower_step(
+    state: &ExploreState,
+    params: &ExploreParams,
+    blocked: &[bool],
+) -> Result<ExploreDecision, PlanError> {
+    let (w, h) = (state.known.width, state.known.height);
+    let open: Vec<bool> = blocked.iter().map(|b| !b).collect();
+    let strips = split_strips(&open, w, h, state.robots.len())?;
+    let mut targets = Vec::with_capacity(state.robots.len());
+    let mut centres = vec![];
+    let mut assignment = vec![];
+    let mut pending_total = 0;
+    for (r, (&robot, strip)) in state.robots.iter().zip(&strips).enumerate() {
+        let reach = reachable(blocked, w, h, &[robot]);
+        let mut chosen = None;
+        for tile in sweep(strip, h, params.footprint)? {
+            let mut best: Option<(f64, Cell)> = None;
+            let mut pending = 0;
+            for y in tile.y0..tile.y1 {
+                for x in tile.x0..tile.x1 {
+                    let c = Cell::new(x, y);
+                    let i = c.index(w);
+                    if state.explored[i] || !reach[i] || state.robots.contains(&c) {
+                        continue;
+                    }
+                    pending += 1;
+                    let d = c.dist(tile.waypoint);
+                    if best.is_none_or(|(bd, _)| d < bd) {
+                        best = Some((d, c));
+                    }
+                }
+            }
+            if let Some((_, c)) = best {
+                chosen = Some((tile.waypoint, c));
+                pending_total += pending;
+                break;
+            }
+        }
+        match chosen {
+            Some((waypoint, cell)) => {
+                assignment.push(Some(centres.len()));
+                centres.push(waypoint.to_point());
+                targets.push(cell);
+            }
+            None => {
+                let _ = r;
+                assignment.push(None);
+                targets.push(robot);
+            }
+        }
+    }
+    Ok(ExploreDecision {
+        done: assignment.iter().all(|a| a.is_none()),
+        targets,
+        centres,
+        assignment,
+        stabilised: false,
+        phase: ExplorePhase::Explore,
+        centre_shift: None,
+        candidates: pending_total,
+    })
+}
+
+fn kmeans_step(
+    state: &ExploreState,
+    params: &ExploreParams,
+    blocked: &[bool],
+) -> Result<ExploreDecision, PlanError> {
+    let (w, h) = (state.known.width, state.known.height);
+    let reach = reachable(blocked, w, h, &state.robots);
+    let u2 = params.algorithm == ExploreAlgorithm::KMeansU2;
+    let variance = state.variance.as_deref();
+    let mut candidates: Vec<Cell> = (0..w * h)
+        .filter(|&i| {
+            reach[i]
+                && (!state.explored[i]
+                    || (u2
+                        && state.known.data[i] == Class::Free
+                        && variance.is_some_and(|v| v[i] > params.variance_threshold)))
+        })
+        .map(|i| Cell::from_index(i, w))
+        .filter(|c| !state.robots.contains(c))
+        .collect();
+    let total = candidates.len();
+    if candidates.len() > MAX_KMEANS_POINTS {
+        let stride = candidates.len().div_ceil(MAX_KMEANS_POINTS);
+        candidates = candidates.into_iter().step_by(stride).collect();
+    }
+    if candidates.is_empty() {
+        if params.algorithm == ExploreAlgorithm::KMeansR {
+            return return_step(state, params, blocked, state.prev_centres.clone(), Some(0));
+        }
+        return Ok(ExploreDecision {
+            targets: state.robots.clone(),
+            centres: vec![],
+            assignment: vec![None; state.robots.len()],
+            stabilised: false,
+            done: true,
+            phase: ExplorePhase::Explore,
+            centre_shift: None,
+            candidates: 0,
+        });
+    }
+    let clusters = kmeans(&candidates, &params.kmeans(state.robots.len()))?;
+    let cells = clusters.medoid_cells(&candidates);
+    let shift = centre_shift(&state.prev_centres, &clusters.centres)?;
+    let stabilised = shift.is_some_and(|s| s <= params.stable_tol);
+    if stabilised && params.algorithm == ExploreAlgorithm::KMeansR {
+        return return_step(state, params, blocked, clusters.centres, Some(total));
+    }
+    let costmap = path_costmap(state, params)?;
+    let a = assign_robots(&state.robots, &cells, params.distance, costmap.as_ref())?;
+    let targets = state
+        .robots
+        .iter()
+        .zip(&a.target_of)
+        .map(|(&r, t)| t.map_or(r, |j| cells[j]))
+        .collect();
+    Ok(ExploreDecision {
+        targets,
+        centres: clusters.centres,
+        assignment: a.target_of,
+        stabilised,
+        done: stabilised,
+        phase: ExplorePhase::Explore,
+        centre_shift: shift,
+        candidates: total,
+    })
+}
+
+fn path_costmap(
+    state: &ExploreState,
+    params: &ExploreParams,
+) -> Result<Option<Costmap>, PlanError> {
+    if params.distance != AssignDistance::PathLength {
+        return Ok(None);
+    }
+    let input = CostmapInput {
+        map: &state.known,
+        known: Some(&state.explored),
+        predicted: None,
+        uncertainty: None,
+    };
+    let cp = CostmapParams {
+        inflation_radius: 0.0,
+        unknown: UnknownPolicy::Free,
+        ..Default::default()
+    };
+    Costmap::build(&input, &cp).map(Some)
+}
+
+/// KMeans-R's second phase: gather at the map centre on distinct cells.
+fn return_step(
+    state: &ExploreState,
+    params: &ExploreParams,
+    blocked: &[bool],
+    centres: Vec<Point>,
+    candidates: Option<usize>,
+) -> Result<ExploreDecision, PlanError> {
+    let (w, h) = (state.known.width, state.known.height);
+    let reach = reachable(blocked, w, h, &state.robots);
+    let mid = Point {
+        x: (w as f64 - 1.0) / 2.0,
+        y: (h as f64 - 1.0) / 2.0,
+    };
+    let mut cells: Vec<(f64, Cell)> = (0..w * h)
+        .filter(|&i| reach[i])
+        .map(|i| {
+            let c = Cell::from_index(i, w);
+            (c.to_point().dist(mid), c)
+        })
+        .collect();
+    cells.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let spots: Vec<Cell> = cells
+        .into_iter()
+        .take(state.robots.len())
+        .map(|(_, c)| c)
+        .collect();
+    let costmap = path_costmap(state, params)?;
+    let a = assign_robots(&state.robots, &spots, params.distance, costmap.as_ref())?;
+    let targets: Vec<Cell> = state
+        .robots
+        .iter()
+        .zip(&a.target_of)
+        .map(|(&r, t)| t.map_or(r, |j| spots[j]))
+        .collect();
+    let done = state.robots.iter().zip(&targets).all(|(r, t)| r == t);
+    Ok(ExploreDecision {
+        targets,
+        centres,
+        assignment: vec![None; state.robots.len()],
+        stabilised: true,
+        done,
+        phase: ExplorePhase::Return,
+        centre_shift: None,
+        candidates: candidates.unwrap_or(0),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two rooms joined by a door, left room explored.
+    fn two_rooms() -> (ClassMap, Vec<bool>) {
+        let (w, h) = (60, 30);
+        let mut m = ClassMap::filled(w, h, Class::Free);
+        for y in 0..h {
+            if !(12..18).contains(&y) {
+                m.set(30, y, Class::Occupied);
+            }
+        }
+        let explored = (0..w * h).map(|i| i % w <= 30).collect();
+        (m, explored)
+    }
+
+    fn state(robots: Vec<Cell>) -> ExploreState {
+        let (known, explored) = two_rooms();
+        ExploreState {
+            known,
+            explored,
+            robots,
+            prev_centres: vec![],
+            phase: ExplorePhase::Explore,
+            variance: None,
+        }
+    }
+
+    /// Defaults with a footprint that fits the 60x30 test map.
+    fn params() -> ExploreParams {
+        ExploreParams {
+            footprint: 16,
+            ..ExploreParams::default()
+        }
+    }
+
+    fn distinct(v: &[Cell]) -> bool {
+        let mut s = v.to_vec();
+        s.sort();
+        s.dedup();
+        s.len() == v.len()
+    }
+
+    #[test]
+    fn kmeans_u_targets_are_distinct_unexplored_cells() {
+        let s = state(vec![Cell::new(2, 2), Cell::new(5, 25), Cell::new(20, 15)]);
+        let p = params();
+        let d = explore_step(&s, &p).unwrap();
+        assert_eq!(d.targets.len(), 3);
+        assert!(distinct(&d.targets));
+        assert_eq!(d.centres.len(), 3);
+        assert_eq!(d.candidates, 29 * 30);
+        for t in &d.targets {
+            assert!(!s.explored[t.index(60)], "target {t} already explored");
+        }
+        assert!(!d.stabilised && !d.done);
+        // Same state, previous centres fed back: nothing changed, so the centres are stable.
+        let again = ExploreState {
+            prev_centres: d.centres.clone(),
+            ..s.clone()
+        };
+        let d2 = explore_step(&again, &p).unwrap();
+        assert_eq!(d2.centre_shift, Some(0.0));
+        assert!(d2.stabilised && d2.done);
+        assert_eq!(d2.targets, d.targets, "deterministic for a seed");
+    }
+
+    #[test]
+    fn walled_off_space_is_never_a_target() {
+        let mut s = state(vec![Cell::new(2, 2)]);
+        // Close the door: the right room is unexplored but unreachable.
+        for y in 12..18 {
+            s.known.set(30, y, Class::Occupied);
+        }
+        for p in [ExploreAlgorithm::KMeansU, ExploreAlgorithm::Lawnmower] {
+            let d = explore_step(
+                &s,
+                &ExploreParams {
+                    algorithm: p,
+                    ..params()
+                },
+            )
+            .unwrap();
+            assert!(d.done, "{p:?}");
+            assert_eq!(d.targets, s.robots);
+        }
+    }
+
+    #[test]
+    fn kmeans_u2_adds_uncertain_explored_cells() {
+        let mut s = state(vec![Cell::new(2, 2), Cell::new(3, 3)]);
+        let mut var = vec![0.0f32; 60 * 30];
+        // A high-variance patch in the explored left room.
+        for y in 0..6 {
+            for x in 0..6 {
+                var[y * 60 + x] = 0.5;
+            }
+        }
+        s.variance = Some(var);
+        let u = explore_step(&s, &params()).unwrap();
+        let p2 = ExploreParams {
+            algorithm: ExploreAlgorithm::KMeansU2,
+            variance_threshold: 0.1,
+            ..params()
+        };
+        let u2 = explore_step(&s, &p2).unwrap();
+        // 36 variance cells minus the two robot cells.
+        assert_eq!(u2.candidates, u.candidates + 34);
+        let strict = ExploreParams {
+            variance_threshold: 0.6,
+            ..p2
+        };
+        assert_eq!(explore_step(&s, &strict).unwrap().candidates, u.candidates);
+        assert!(distinct(&u2.targets));
+        let no_var = ExploreState {
+            variance: None,
+            ..s
+        };
+        assert!(explore_step(&no_var, &p2).is_err());
+    }
+
+    #[test]
+    fn kmeans_r_returns_to_the_centre_once_stable() {
+        let s = state(vec![Cell::new(2, 2), Cell::new(5, 25), Cell::new(20, 15)]);
+        let p = ExploreParams {
+            algorithm: ExploreAlgorithm::KMeansR,
+            ..params()
+        };
+        let d = explore_step(&s, &p).unwrap();
+        assert_eq!(d.phase, ExplorePhase::Explore);
+        let stable = ExploreState {
+            prev_centres: d.centres.clone(),
+            ..s.clone()
+        };
+        let r = explore_step(&stable, &p).unwrap();
+        assert_eq!(r.phase, ExplorePhase::Return);
+        assert!(r.stabilised && !r.done);
+        assert!(distinct(&r.targets));
+        let mid = Point { x: 29.5, y: 14.5 };
+        for t in &r.targets {
+            assert!(t.to_point().dist(mid) < 2.0, "{t} is not by the centre");
+        }
+        // Robots standing on their return cells: done.
+        let there = ExploreState {
+            robots: r.targets.clone(),
+            phase: ExplorePhase::Return,
+            ..s
+        };
+        let fin = explore_step(&there, &p).unwrap();
+        assert!(fin.done);
+        assert_eq!(fin.targets, r.targets);
+    }
+
+    #[test]
+    fn lawnmower_targets_follow_strips_and_finish() {
+        let (known, _) = two_rooms();
+        let explored = vec![false; 60 * 30];
+        let s = ExploreState {
+            known,
+            explored,
+            robots: vec![Cell::new(5, 5), Cell::new(50, 5)],
+            prev_centres: vec![],
+            phase: ExplorePhase::Explore,
+            variance: None,
+        };
+        let p = ExploreParams {
+            algorithm: ExploreAlgorithm::Lawnmower,
+            footprint: 10,
+            ..params()
+        };
+        let d = explore_step(&s, &p).unwrap();
+        // Nothing explored: each robot starts its strip's first tile, at the top-left.
+        assert_eq!(
+            d.centres,
+            vec![Point { x: 4.0, y: 4.0 }, Point { x: 34.0, y: 4.0 }]
+        );
+        assert_eq!(d.targets, vec![Cell::new(4, 4), Cell::new(34, 4)]);
+        // Explore robot 0's first tile: its next tile is the one below.
+        let mut e = s.explored.clone();
+        for y in 0..10 {
+            for x in 0..10 {
+                e[y * 60 + x] = true;
+            }
+        }
+        let d2 = explore_step(
+            &ExploreState {
+                explored: e,
+                ..s.clone()
+            },
+            &p,
+        )
+        .unwrap();
+        assert_eq!(d2.targets[0], Cell::new(4, 14));
+        assert!(!d2.done);
+        let all = ExploreState {
+            explored: vec![true; 60 * 30],
+            ..s
+        };
+        assert!(explore_step(&all, &p).unwrap().done);
+    }
+
+    #[test]
+    fn rejects_bad_teams_and_parameters() {
+        let p = params();
+        let none = state(vec![]);
+        assert!(explore_step(&none, &p)
+            .unwrap_err()
+            .to_string()
+            .contains("robots"));
+        let many = state(vec![Cell::new(0, 0); 10_000]);
+        assert!(explore_step(&many, &p).is_err());
+        let wall = state(vec![Cell::new(30, 0)]);
+        assert_eq!(
+            explore_step(&wall, &p),
+            Err(PlanError::RobotBlocked {
+                robot: 0,
+                cell: Cell::new(30, 0)
+            })
+        );
+        let out = state(vec![Cell::new(60, 0)]);
+        assert!(matches!(
+            explore_step(&out, &p),
+            Err(PlanError::OutOfBounds { .. })
+        ));
+        let ok = state(vec![Cell::new(1, 1)]);
+        let big = ExploreParams { footprint: 31, ..p };
+        assert!(explore_step(&ok, &big)
+            .unwrap_err()
+            .to_string()
+            .contains("footprint"));
+        let nan = ExploreParams {
+            stable_tol: f64::NAN,
+            ..p
+        };
+        assert!(explore_step(&ok, &nan).is_err());
+        let nan_var = ExploreParams {
+            variance_threshold: f32::NAN,
+            ..p
+        };
+        assert!(explore_step(&ok, &nan_var).is_err());
+        let bad_prev = ExploreState {
+            prev_centres: vec![Point {
+                x: f64::NAN,
+                y: 0.0,
+            }],
+            ..ok.clone()
+        };
+        assert!(explore_step(&bad_prev, &p).is_err());
+        let short = ExploreState {
+            explored: vec![true; 5],
+            ..ok
+        };
+        assert!(matches!(
+            explore_step(&short, &p),
+            Err(PlanError::SizeMismatch { .. })
+        ));
+    }
+
+    #[test]
+    fn decision_serialises_with_stable_names() {
+        let s = serde_json::to_string(&ExploreAlgorithm::KMeansU2).unwrap();
+        assert_eq!(s, r#""kmeans_u2""#);
+        let p: ExploreParams =
+            serde_json::from_str(r#"{"algorithm":"kmeans_r","footprint":32}"#).unwrap();
+        assert_eq!(p.algorithm, ExploreAlgorithm::KMeansR);
+        assert_eq!(p.stable_tol, 1.0);
+    }
+}
