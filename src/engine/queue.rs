@@ -135,6 +135,12 @@ impl Engine {
         Ok(t.elapsed())
     }
 
+    /// Turns the readiness probe off (a load balancer stops sending) while still accepting
+    /// jobs from requests already in flight; `close` then stops admission.
+    pub fn mark_draining(&self) {
+        self.inner.ready.store(false, Ordering::SeqCst);
+    }
+
     pub fn is_ready(&self) -> bool {
         self.inner.ready.load(Ordering::SeqCst) && !self.lock().closed
     }
@@ -190,7 +196,8 @@ impl Engine {
     /// Closes and waits until every queued job has been answered.
     pub fn join(&self) {
         self.close();
-        let handles: Vec<_> = std::mem::take(&mut *self.workers.lock().unwrap_or_else(|p| p.into_inner()));
+        let handles: Vec<_> =
+            std::mem::take(&mut *self.workers.lock().unwrap_or_else(|p| p.into_inner()));
         for h in handles {
             let _ = h.join();
         }
@@ -233,12 +240,17 @@ fn worker(inner: Arc<Inner>) {
     while let Some(mut batch) = next_batch(&inner) {
         let started = Instant::now();
         let counts: Vec<usize> = batch.iter().map(|e| e.inputs.len()).collect();
-        let inputs: Vec<PredictInput> = batch.iter_mut().flat_map(|e| std::mem::take(&mut e.inputs)).collect();
+        let inputs: Vec<PredictInput> = batch
+            .iter_mut()
+            .flat_map(|e| std::mem::take(&mut e.inputs))
+            .collect();
         let samples = inputs.len();
-        let result = std::panic::catch_unwind(AssertUnwindSafe(|| inner.predictor.predict(&inputs)));
+        let result =
+            std::panic::catch_unwind(AssertUnwindSafe(|| inner.predictor.predict(&inputs)));
         let inference_time = started.elapsed();
         metrics::histogram!("mapmae_batch_size").record(samples as f64);
-        metrics::histogram!("mapmae_inference_duration_seconds").record(inference_time.as_secs_f64());
+        metrics::histogram!("mapmae_inference_duration_seconds")
+            .record(inference_time.as_secs_f64());
         match result {
             Ok(Ok(outputs)) if outputs.len() == samples => {
                 let mut outputs = outputs.into_iter();
@@ -327,31 +339,56 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn concurrent_jobs_batch_and_each_gets_its_own_answer() {
         let p = slow(30);
-        let engine = Engine::start(p.clone(), EngineConfig { workers: 1, max_batch: 8, queue_depth: 100 });
+        let engine = Engine::start(
+            p.clone(),
+            EngineConfig {
+                workers: 1,
+                max_batch: 8,
+                queue_depth: 100,
+            },
+        );
         let mut handles = Vec::new();
         for i in 0..20 {
             let e = engine.clone();
-            handles.push(tokio::spawn(async move { (i, e.submit(vec![input(i as f32)]).await) }));
+            handles.push(tokio::spawn(async move {
+                (i, e.submit(vec![input(i as f32)]).await)
+            }));
         }
         for h in handles {
             let (i, r) = h.await.unwrap();
             let r = r.unwrap();
-            assert_eq!(r.outputs, vec![vec![i as f32; 12]], "job {i} got someone else's answer");
+            assert_eq!(
+                r.outputs,
+                vec![vec![i as f32; 12]],
+                "job {i} got someone else's answer"
+            );
         }
         let batches = p.batches.lock().unwrap().clone();
         assert_eq!(batches.iter().sum::<usize>(), 20);
-        assert!(batches.iter().any(|&b| b > 1), "no batching happened: {batches:?}");
+        assert!(
+            batches.iter().any(|&b| b > 1),
+            "no batching happened: {batches:?}"
+        );
         assert!(batches.iter().all(|&b| b <= 8));
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_full_queue_refuses_at_once_and_admitted_jobs_finish() {
         let p = slow(100);
-        let engine = Engine::start(p, EngineConfig { workers: 1, max_batch: 1, queue_depth: 2 });
+        let engine = Engine::start(
+            p,
+            EngineConfig {
+                workers: 1,
+                max_batch: 1,
+                queue_depth: 2,
+            },
+        );
         let mut handles = Vec::new();
         for i in 0..8 {
             let e = engine.clone();
-            handles.push(tokio::spawn(async move { e.submit(vec![input(i as f32)]).await }));
+            handles.push(tokio::spawn(async move {
+                e.submit(vec![input(i as f32)]).await
+            }));
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
         let mut ok = 0;
@@ -371,56 +408,97 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn withdrawn_jobs_leave_the_queue_without_a_forward() {
         let p = slow(150);
-        let engine = Engine::start(p.clone(), EngineConfig { workers: 1, max_batch: 1, queue_depth: 10 });
+        let engine = Engine::start(
+            p.clone(),
+            EngineConfig {
+                workers: 1,
+                max_batch: 1,
+                queue_depth: 10,
+            },
+        );
         let e = engine.clone();
         let first = tokio::spawn(async move { e.submit(vec![input(1.0)]).await });
         tokio::time::sleep(Duration::from_millis(20)).await;
         // Give up on the second after 10 ms, while the first still runs.
-        let r = tokio::time::timeout(Duration::from_millis(10), engine.submit(vec![input(2.0)])).await;
+        let r =
+            tokio::time::timeout(Duration::from_millis(10), engine.submit(vec![input(2.0)])).await;
         assert!(r.is_err());
         first.await.unwrap().unwrap();
         let third = engine.submit(vec![input(3.0)]).await.unwrap();
         assert_eq!(third.outputs[0][0], 3.0);
-        assert_eq!(p.calls.load(Ordering::SeqCst), 2, "the withdrawn job was computed");
+        assert_eq!(
+            p.calls.load(Ordering::SeqCst),
+            2,
+            "the withdrawn job was computed"
+        );
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_panicking_predictor_answers_internal_and_the_engine_keeps_serving() {
         let p = slow(1);
         let engine = Engine::start(p, EngineConfig::default());
-        assert_eq!(engine.submit(vec![input(-1.0)]).await.unwrap_err(), EngineError::Internal);
+        assert_eq!(
+            engine.submit(vec![input(-1.0)]).await.unwrap_err(),
+            EngineError::Internal
+        );
         assert!(engine.submit(vec![input(4.0)]).await.is_ok());
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn close_refuses_new_jobs_but_drains_queued_ones() {
         let p = slow(50);
-        let engine = Engine::start(p, EngineConfig { workers: 1, max_batch: 1, queue_depth: 10 });
+        let engine = Engine::start(
+            p,
+            EngineConfig {
+                workers: 1,
+                max_batch: 1,
+                queue_depth: 10,
+            },
+        );
         let mut handles = Vec::new();
         for i in 0..3 {
             let e = engine.clone();
-            handles.push(tokio::spawn(async move { e.submit(vec![input(i as f32)]).await }));
+            handles.push(tokio::spawn(async move {
+                e.submit(vec![input(i as f32)]).await
+            }));
         }
         tokio::time::sleep(Duration::from_millis(10)).await;
         engine.close();
-        assert_eq!(engine.submit(vec![input(9.0)]).await.unwrap_err(), EngineError::ShuttingDown);
+        assert_eq!(
+            engine.submit(vec![input(9.0)]).await.unwrap_err(),
+            EngineError::ShuttingDown
+        );
         for h in handles {
             assert!(h.await.unwrap().is_ok());
         }
         let e2 = engine.clone();
-        tokio::task::spawn_blocking(move || e2.join()).await.unwrap();
+        tokio::task::spawn_blocking(move || e2.join())
+            .await
+            .unwrap();
         assert!(!engine.is_ready());
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn uncertainty_sized_jobs_stay_whole_and_oversized_ones_are_refused() {
         let p = slow(5);
-        let engine = Engine::start(p.clone(), EngineConfig { workers: 1, max_batch: 4, queue_depth: 10 });
-        let r = engine.submit((0..4).map(|i| input(i as f32)).collect()).await.unwrap();
+        let engine = Engine::start(
+            p.clone(),
+            EngineConfig {
+                workers: 1,
+                max_batch: 4,
+                queue_depth: 10,
+            },
+        );
+        let r = engine
+            .submit((0..4).map(|i| input(i as f32)).collect())
+            .await
+            .unwrap();
         assert_eq!(r.outputs.len(), 4);
         assert_eq!(r.batch_samples, 4);
         assert!(matches!(
-            engine.submit((0..5).map(|i| input(i as f32)).collect()).await,
+            engine
+                .submit((0..5).map(|i| input(i as f32)).collect())
+                .await,
             Err(EngineError::TooLarge { samples: 5, max: 4 })
         ));
     }

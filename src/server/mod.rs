@@ -234,8 +234,9 @@ pub async fn shutdown_signal() {
     tokio::select! { _ = ctrl_c => {}, _ = term => {} }
 }
 
-/// Loads, warms up, binds and serves until `shutdown` resolves; then stops admitting, lets
-/// in-flight requests finish and drains the queue.
+/// Loads, warms up, binds and serves until `shutdown` resolves; then reports not ready,
+/// accepts no new connections, lets in-flight requests finish (their jobs included), and
+/// stops the workers once the queue is empty.
 pub async fn serve(
     config: ServerConfig,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
@@ -271,8 +272,8 @@ pub async fn serve(
     let result = axum::serve(listener, app)
         .with_graceful_shutdown(async move {
             shutdown.await;
-            tracing::info!("shutting down: no new requests, finishing the queue");
-            drain_engine.close();
+            tracing::info!("shutting down: no new connections, finishing requests in flight");
+            drain_engine.mark_draining();
         })
         .await;
     let _ = tokio::task::spawn_blocking(move || engine.join()).await;
