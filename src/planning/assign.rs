@@ -23,6 +23,8 @@ use serde::{Deserialize, Serialize};
 const SCALE: f64 = 1000.0;
 /// Largest cost accepted (pixels): keeps every fixed-point sum far inside `i64`.
 pub const MAX_COST: f64 = 1e10;
+/// Largest side of a cost matrix accepted (the solver is cubic).
+pub const MAX_SIDE: usize = 1024;
 /// Cost of a robot-target pair with no path under [`AssignDistance::PathLength`].
 pub const UNREACHABLE_COST: f64 = 1e9;
 
@@ -44,6 +46,11 @@ pub struct Assignment {
 
 /// Minimum-cost assignment on a row-major `rows x cols` cost matrix.
 pub fn assign_min_cost(costs: &[f64], rows: usize, cols: usize) -> Result<Assignment, PlanError> {
+    if rows > MAX_SIDE || cols > MAX_SIDE {
+        return Err(PlanError::invalid(format!(
+            "assignment of {rows} robots to {cols} targets exceeds {MAX_SIDE} on a side"
+        )));
+    }
     let expected = rows
         .checked_mul(cols)
         .ok_or_else(|| PlanError::invalid("cost matrix dimensions overflow"))?;

@@ -123,7 +123,8 @@ pub struct ExploreDecision {
     /// One per robot, in the robots' order.
     pub targets: Vec<Cell>,
     pub centres: Vec<Point>,
-    /// Index into `centres` of each robot's target, `None` for a robot holding its cell.
+    /// Index into `centres` of each robot's target; `None` for a robot holding its cell, and for
+    /// every robot in the `Return` phase (its target is a return cell, not a centre).
     pub assignment: Vec<Option<usize>>,
     pub stabilised: bool,
     pub done: bool,
@@ -298,7 +299,7 @@ fn lawnmower_step(
     let mut centres = vec![];
     let mut assignment = vec![];
     let mut pending_total = 0;
-    for (r, (&robot, strip)) in state.robots.iter().zip(&strips).enumerate() {
+    for (&robot, strip) in state.robots.iter().zip(&strips) {
         let reach = reachable(blocked, w, h, &[robot]);
         let mut chosen = None;
         for tile in sweep(strip, h, params.footprint)? {
@@ -331,7 +332,6 @@ fn lawnmower_step(
                 targets.push(cell);
             }
             None => {
-                let _ = r;
                 assignment.push(None);
                 targets.push(robot);
             }

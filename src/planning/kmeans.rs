@@ -7,7 +7,9 @@
 //!
 //! Fewer points than clusters is not an error: with `d` distinct points and `k > d`, the result
 //! has `d` clusters, one per distinct point. An empty point list gives no clusters. A cluster that
-//! empties during Lloyd iterations is re-seeded on the point farthest from its centre.
+//! empties during Lloyd iterations is re-seeded on the point farthest from its centre; one that is
+//! empty at the end (its centre coincides with another's) is dropped, so every returned centre
+//! owns at least one point.
 
 use super::cell::{Cell, Point};
 use super::error::PlanError;
@@ -17,6 +19,8 @@ use serde::{Deserialize, Serialize};
 
 /// Largest `k` accepted: far above any robot team, low enough to bound the work per step.
 pub const MAX_CLUSTERS: usize = 256;
+/// Largest `max_iter` accepted, for the same reason.
+pub const MAX_ITERATIONS: usize = 1000;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -47,8 +51,11 @@ impl KMeansParams {
                 self.k
             )));
         }
-        if self.max_iter == 0 {
-            return Err(PlanError::invalid("max_iter must be at least 1"));
+        if self.max_iter == 0 || self.max_iter > MAX_ITERATIONS {
+            return Err(PlanError::invalid(format!(
+                "max_iter must be in 1..={MAX_ITERATIONS}, got {}",
+                self.max_iter
+            )));
         }
         if !(self.tol.is_finite() && self.tol >= 0.0) {
             return Err(PlanError::invalid(format!(
@@ -197,6 +204,26 @@ pub fn kmeans(points: &[Cell], params: &KMeansParams) -> Result<Clustering, Plan
     }
     for (l, &p) in labels.iter_mut().zip(&pts) {
         *l = nearest(p, &centres).0;
+    }
+    // Two disjoint clusters can share a mean; the second then has no members. Drop such
+    // clusters so every centre owns at least one point and medoids are distinct.
+    let mut used = vec![false; centres.len()];
+    for &l in &labels {
+        used[l] = true;
+    }
+    if used.iter().any(|u| !u) {
+        let mut remap = vec![0usize; centres.len()];
+        let mut kept = vec![];
+        for (j, &c) in centres.iter().enumerate() {
+            if used[j] {
+                remap[j] = kept.len();
+                kept.push(c);
+            }
+        }
+        centres = kept;
+        for l in labels.iter_mut() {
+            *l = remap[*l];
+        }
     }
     Ok(Clustering {
         centres,
@@ -383,5 +410,40 @@ mod tests {
             .map(|p| p.to_point().dist(r.centres[0]))
             .fold(f64::INFINITY, f64::min);
         assert!((m.to_point().dist(r.centres[0]) - best).abs() < 1e-12);
+    }
+
+    #[test]
+    fn every_centre_owns_a_point() {
+        // Symmetric sets invite clusters with equal means.
+        let pts = vec![
+            Cell::new(0, 0),
+            Cell::new(2, 2),
+            Cell::new(0, 2),
+            Cell::new(2, 0),
+            Cell::new(1, 1),
+        ];
+        for seed in 0..200 {
+            for k in 1..=5 {
+                let r = kmeans(
+                    &pts,
+                    &KMeansParams {
+                        k,
+                        seed,
+                        ..Default::default()
+                    },
+                )
+                .unwrap();
+                let mut owned = vec![0; r.centres.len()];
+                for &l in &r.labels {
+                    owned[l] += 1;
+                }
+                assert!(owned.iter().all(|&o| o > 0), "seed {seed} k {k}: {r:?}");
+                let mut m = r.medoid_cells(&pts);
+                let n = m.len();
+                m.sort();
+                m.dedup();
+                assert_eq!(m.len(), n);
+            }
+        }
     }
 }

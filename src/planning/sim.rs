@@ -888,4 +888,109 @@ mod tests {
             eprintln!("{algorithm:?}: {} steps, coverage {cov:.3}", run.steps);
         }
     }
+
+    #[test]
+    fn random_requests_get_answers_or_errors_never_panics() {
+        use crate::planning::explore::ExploreState;
+        use rand::{Rng, SeedableRng};
+        use rand_chacha::ChaCha8Rng;
+        let mut rng = ChaCha8Rng::seed_from_u64(99);
+        let classes = [Class::Free, Class::Free, Class::Occupied, Class::Outside];
+        let mut ok = 0;
+        for trial in 0..300 {
+            let (w, h) = (rng.random_range(1..40), rng.random_range(1..40));
+            let mut truth = ClassMap::filled(w, h, Class::Free);
+            for c in truth.data.iter_mut() {
+                *c = classes[rng.random_range(0..4)];
+            }
+            let known: Vec<bool> = (0..w * h).map(|_| rng.random_bool(0.5)).collect();
+            let cell = |rng: &mut ChaCha8Rng| {
+                Cell::new(rng.random_range(0..w + 2), rng.random_range(0..h + 2))
+            };
+            let odd = [0.0f32, -1.0, f32::NAN, f32::INFINITY, 2.5, 1e9];
+            let policy = match trial % 4 {
+                0 => UnknownPolicy::Free,
+                1 => UnknownPolicy::Lethal,
+                2 => UnknownPolicy::Predicted,
+                _ => UnknownPolicy::PredictedWithPenalty {
+                    threshold: odd[rng.random_range(0..odd.len())],
+                    penalty: odd[rng.random_range(0..odd.len())],
+                },
+            };
+            let params = NavigateParams {
+                costmap: CostmapParams {
+                    inscribed_radius: odd[rng.random_range(0..odd.len())].min(3.0),
+                    inflation_radius: odd[rng.random_range(0..odd.len())],
+                    unknown: policy,
+                    ..Default::default()
+                },
+                max_step: rng.random_range(0..20),
+            };
+            let unc: Vec<f32> = (0..w * h).map(|_| rng.random()).collect();
+            let input = CostmapInput {
+                map: &truth,
+                known: Some(&known),
+                predicted: rng.random_bool(0.8).then_some(&truth),
+                uncertainty: rng.random_bool(0.8).then_some(&unc[..]),
+            };
+            let (s, g) = (cell(&mut rng), cell(&mut rng));
+            if let Ok(d) = navigate_step(&input, s, g, &params) {
+                assert_eq!(d.path.start(), Some(s));
+                assert_eq!(d.path.goal(), Some(g));
+                assert!(d.waypoint_index <= params.max_step);
+                ok += 1;
+            }
+            let robots: Vec<Cell> = (0..rng.random_range(0..5))
+                .map(|_| cell(&mut rng))
+                .collect();
+            let state = ExploreState {
+                known: truth.clone(),
+                explored: known.clone(),
+                robots: robots.clone(),
+                prev_centres: vec![],
+                phase: if rng.random_bool(0.3) {
+                    ExplorePhase::Return
+                } else {
+                    ExplorePhase::Explore
+                },
+                variance: rng.random_bool(0.5).then(|| unc.clone()),
+            };
+            let alg = [
+                ExploreAlgorithm::Lawnmower,
+                ExploreAlgorithm::KMeansU,
+                ExploreAlgorithm::KMeansR,
+                ExploreAlgorithm::KMeansU2,
+            ][trial % 4];
+            let ep = ExploreParams {
+                algorithm: alg,
+                footprint: rng.random_range(0..12),
+                distance: if rng.random_bool(0.5) {
+                    crate::planning::AssignDistance::PathLength
+                } else {
+                    crate::planning::AssignDistance::Euclidean
+                },
+                ..Default::default()
+            };
+            if let Ok(d) = explore_step(&state, &ep) {
+                assert_eq!(d.targets.len(), robots.len());
+                assert!(d.targets.iter().all(|t| t.in_bounds(w, h)));
+                ok += 1;
+            }
+            let mut k = KnownMap::new(truth.clone(), known.clone()).unwrap();
+            let path: Vec<Cell> = (0..rng.random_range(0..6))
+                .map(|_| cell(&mut rng))
+                .collect();
+            let _ = advance(
+                &truth,
+                &mut k,
+                s,
+                &path,
+                3,
+                rng.random_range(0..6),
+                MoveRule::ObservedOnly,
+            );
+            let _ = sense(&truth, &mut k, g, rng.random_range(0..8));
+        }
+        assert!(ok > 30, "too few valid requests to mean anything: {ok}");
+    }
 }
