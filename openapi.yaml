@@ -244,6 +244,116 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+  /v1/plan/explore:
+    post:
+      tags:
+      - plan
+      summary: 'One multi-robot exploration step: a distinct target per robot under the chosen strategy.'
+      operationId: explore
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/ExploreRequest'
+        required: true
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ExploreResponse'
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '413':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: zero or too many robots, robot in a wall, footprint larger than the map, bad parameters
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '504':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /v1/plan/navigate:
+    post:
+      tags:
+      - plan
+      summary: |-
+        One navigation step: plan to the goal on the known (and optionally predicted) map and say
+        how far to move now.
+      operationId: navigate
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/NavigateRequest'
+        required: true
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/NavigateResponse'
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '413':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: robot in a wall, goal outside the map, no path, bad parameters
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '504':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /v1/uncertainty:
     post:
       tags:
@@ -369,6 +479,26 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
 components:
   schemas:
+    CellXY:
+      type: object
+      required:
+      - x
+      - y
+      properties:
+        x:
+          type: integer
+          minimum: 0
+        y:
+          type: integer
+          minimum: 0
+    Coords:
+      type: string
+      description: |-
+        Which way `y` runs in the request's cells: `image` (row 0 at the top, the default) or
+        `grid` (ROS OccupancyGrid rows, row 0 at the bottom).
+      enum:
+      - image
+      - grid
     ErrorBody:
       type: object
       required:
@@ -383,6 +513,143 @@ components:
           description: |-
             Machine-readable kind: malformed, too_large, unsupported_media_type, validation,
             unauthorized, not_found, overloaded, unavailable, timeout, internal.
+    ExploreRequest:
+      type: object
+      required:
+      - map
+      - robots
+      - algorithm
+      properties:
+        algorithm:
+          type: string
+          description: lawnmower | kmeans_u | kmeans_r | kmeans_u2
+          example: kmeans_u2
+        coords:
+          $ref: '#/components/schemas/Coords'
+        distance:
+          type:
+          - string
+          - 'null'
+          description: euclidean (default) or path_length.
+        footprint:
+          type:
+          - integer
+          - 'null'
+          description: Sensor footprint side in pixels (default 48 = 3x3 patches).
+          minimum: 0
+        map:
+          $ref: '#/components/schemas/MapRequest'
+          description: The team's merged knowledge; unknown pixels are unexplored.
+        phase:
+          type:
+          - string
+          - 'null'
+          description: The `phase` of the previous step's answer (explore | return).
+        predict:
+          type:
+          - boolean
+          - 'null'
+          description: Predict the whole map and return it (default true; KMeans-U2 predicts regardless).
+        prev_centres:
+          type: array
+          items:
+            type: object
+          description: The `centres` of the previous step's answer (empty on the first step).
+        robots:
+          type: array
+          items:
+            $ref: '#/components/schemas/CellXY'
+        seed:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: k-means seed (default 0).
+          minimum: 0
+        stable_tol:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Largest centre move in pixels that still counts as stable (default 1).
+        uncertainty:
+          oneOf:
+          - $ref: '#/components/schemas/UncertaintyOptions'
+          - type: 'null'
+        variance_quantile:
+          type:
+          - number
+          - 'null'
+          format: float
+          description: 'KMeans-U2 default threshold rule, in (0, 1): default 0.9 (the top 10 % most uncertain).'
+        variance_threshold:
+          type:
+          - number
+          - 'null'
+          format: float
+          description: |-
+            KMeans-U2: explored cells whose variance exceeds this join the clustering. Default: the
+            `variance_quantile` of the map's variance.
+      additionalProperties: false
+    ExploreResponse:
+      type: object
+      required:
+      - targets
+      - centres
+      - assignment
+      - stabilised
+      - done
+      - phase
+      - candidates
+      - explored_fraction
+      - timings_ms
+      properties:
+        assignment:
+          type: array
+          items:
+            type:
+            - integer
+            - 'null'
+            minimum: 0
+        candidates:
+          type: integer
+          minimum: 0
+        centre_shift:
+          type:
+          - number
+          - 'null'
+          format: double
+        centres:
+          type: array
+          items:
+            type: object
+        done:
+          type: boolean
+        explored_fraction:
+          type: number
+          format: double
+          description: Fraction of pixels observed.
+        phase:
+          type: string
+        prediction_png:
+          type:
+          - string
+          - 'null'
+          description: Composite of observed and predicted classes (PNG base64), when predicted.
+        stabilised:
+          type: boolean
+        targets:
+          type: array
+          items:
+            $ref: '#/components/schemas/CellXY'
+          description: One target per robot, in the robots' order.
+        timings_ms:
+          $ref: '#/components/schemas/TimingsMs'
+        variance_threshold:
+          type:
+          - number
+          - 'null'
+          format: float
     GridAnswer:
       type: object
       description: The predicted map in the caller's own format when it came as a grid.
@@ -660,6 +927,107 @@ components:
         untrained:
           type: boolean
           description: 'True for random (untrained) weights: predictions are noise.'
+    NavigateRequest:
+      type: object
+      required:
+      - map
+      - robot
+      - goal
+      properties:
+        coords:
+          $ref: '#/components/schemas/Coords'
+        costmap:
+          type:
+          - object
+          - 'null'
+          description: Inflation and cost shape (pixels); `unknown` inside it is ignored in favour of `unknown_policy`.
+        goal:
+          $ref: '#/components/schemas/CellXY'
+        include_costmap:
+          type: boolean
+          description: Return the Nav2 costmap (0..252 free/inflated, 253 inscribed, 254 lethal, 255 unknown) as a grey PNG, base64.
+        include_prediction:
+          type: boolean
+          description: Return the predicted map (class colours, PNG base64).
+        map:
+          $ref: '#/components/schemas/MapRequest'
+          description: |-
+            The robot's current knowledge: unknown pixels (transparent, or unknown grid cells) are
+            what it has not observed.
+        max_step:
+          type:
+          - integer
+          - 'null'
+          description: Most moves in this step (default 16).
+          minimum: 0
+        prediction:
+          type:
+          - boolean
+          - 'null'
+          description: Use the model's prediction of unobserved cells (default true).
+        robot:
+          $ref: '#/components/schemas/CellXY'
+        uncertainty:
+          oneOf:
+          - $ref: '#/components/schemas/UncertaintyOptions'
+          - type: 'null'
+        unknown_policy:
+          type:
+          - object
+          - 'null'
+          description: |-
+            How unobserved cells are costed; default `{"kind": "predicted"}` with prediction,
+            `{"kind": "free"}` without. `predicted_with_penalty` also computes the uncertainty.
+      additionalProperties: false
+    NavigateResponse:
+      type: object
+      required:
+      - path
+      - path_length
+      - path_cost
+      - waypoint
+      - waypoint_index
+      - limit
+      - reached
+      - prediction_used
+      - unknown_policy
+      - timings_ms
+      properties:
+        costmap_png:
+          type:
+          - string
+          - 'null'
+        limit:
+          type: string
+          description: 'Why the waypoint is there: goal, max_step or frontier.'
+        path:
+          type: array
+          items:
+            $ref: '#/components/schemas/CellXY'
+        path_cost:
+          type: number
+          format: double
+        path_length:
+          type: number
+          format: double
+        prediction_png:
+          type:
+          - string
+          - 'null'
+        prediction_used:
+          type: boolean
+        reached:
+          type: boolean
+        timings_ms:
+          $ref: '#/components/schemas/TimingsMs'
+        unknown_policy:
+          type: object
+        waypoint:
+          $ref: '#/components/schemas/CellXY'
+          description: 'Where to move in this step: `path[..=waypoint_index]`.'
+        waypoint_index:
+          type: integer
+          minimum: 0
     Status:
       type: object
       required:
@@ -679,6 +1047,27 @@ components:
         queue:
           type: number
           format: double
+    UncertaintyOptions:
+      type: object
+      description: The noise-perturbation settings used when a step needs uncertainty.
+      properties:
+        n:
+          type:
+          - integer
+          - 'null'
+          minimum: 0
+        seed:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          minimum: 0
+        sigma:
+          type:
+          - number
+          - 'null'
+          format: float
+      additionalProperties: false
     UncertaintyResponse:
       type: object
       required:

@@ -142,7 +142,8 @@ impl UncertaintyParams {
 }
 
 pub struct Uncertainty {
-    /// Per map pixel, variance summed over channels; 0 at known pixels.
+    /// Per map pixel, variance summed over channels; 0 at known pixels (see
+    /// [`uncertainty_raw`] for the model's own variance there).
     pub variance: Vec<f32>,
     /// Mean prediction with the known pixels pasted back.
     pub mean_composite: RgbImage,
@@ -151,6 +152,23 @@ pub struct Uncertainty {
 
 /// The n perturbed samples of one frame run as one job; frames run one after another.
 pub async fn uncertainty(
+    engine: &Engine,
+    prepared: &Prepared,
+    params: &UncertaintyParams,
+) -> Result<Uncertainty, InferenceError> {
+    let mut u = uncertainty_raw(engine, prepared, params).await?;
+    for (v, &k) in u.variance.iter_mut().zip(&prepared.input.known) {
+        if k {
+            *v = 0.0;
+        }
+    }
+    Ok(u)
+}
+
+/// Like [`uncertainty`], but keeps the variance of the model's own reconstruction at known
+/// pixels: how sensitive the prediction is there. KMeans-U2 clusters explored cells whose
+/// prediction is unstable, which needs this.
+pub async fn uncertainty_raw(
     engine: &Engine,
     prepared: &Prepared,
     params: &UncertaintyParams,
@@ -200,12 +218,7 @@ pub async fn uncertainty(
         variances.push(var);
         means.push(to_rgb(&mean, side));
     }
-    let mut variance = mapio::unframe_values(&prepared.framed.framing, &variances)?;
-    for (v, &k) in variance.iter_mut().zip(&prepared.input.known) {
-        if k {
-            *v = 0.0;
-        }
-    }
+    let variance = mapio::unframe_values(&prepared.framed.framing, &variances)?;
     let mean = mapio::unframe(&prepared.framed.framing, &means)?;
     let mean_composite = mapio::composite(&prepared.input.rgb, &prepared.input.known, &mean)?;
     Ok(Uncertainty {

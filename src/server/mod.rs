@@ -198,6 +198,8 @@ pub fn router(state: SharedState) -> Router {
         .route("/v1/inpaint", post(routes::predict::inpaint))
         .route("/v1/uncertainty", post(routes::predict::uncertainty))
         .route("/v1/occupancy/predict", post(routes::predict::occupancy))
+        .route("/v1/plan/navigate", post(routes::plan::navigate))
+        .route("/v1/plan/explore", post(routes::plan::explore))
         .route_layer(middleware::from_fn_with_state(state.clone(), require_key));
     let open = Router::new()
         .route("/health", get(routes::probe::health))

@@ -5,7 +5,7 @@ use utoipa::OpenApi;
 
 use super::error::ErrorBody;
 use super::payload::{GridAnswer, MapRequest, MapServerPayload};
-use super::routes::{predict, probe};
+use super::routes::{plan, predict, probe};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -18,6 +18,8 @@ use super::routes::{predict, probe};
         predict::inpaint,
         predict::uncertainty,
         predict::occupancy,
+        plan::navigate,
+        plan::explore,
         probe::health,
         probe::live,
         probe::info,
@@ -32,6 +34,13 @@ use super::routes::{predict, probe};
         predict::UncertaintyResponse,
         predict::MaskReport,
         predict::TimingsMs,
+        plan::NavigateRequest,
+        plan::NavigateResponse,
+        plan::ExploreRequest,
+        plan::ExploreResponse,
+        plan::CellXY,
+        plan::Coords,
+        plan::UncertaintyOptions,
         probe::Status,
         probe::Info,
         probe::Limits,

@@ -392,7 +392,8 @@ pub async fn occupancy(State(st): State<SharedState>, body: Body) -> Response {
                 ..MapRequest::default()
             }
         } else {
-            serde_json::from_value(value).map_err(|e| ApiError::Validation(format!("invalid request: {e}")))?
+            serde_json::from_value(value)
+                .map_err(|e| ApiError::Validation(format!("invalid request: {e}")))?
         };
         if req.image.is_some() {
             return Err(ApiError::Validation(

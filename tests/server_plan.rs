@@ -1,0 +1,213 @@
+//! Planning endpoints with a tiny model: paths stay off lethal cells and join robot to goal,
+//! explore targets are distinct, and bad requests get 422 with a clear message.
+
+mod common;
+
+use axum::http::StatusCode;
+use common::*;
+use image::{Rgba, RgbaImage};
+use mapmae::grid::{Class, ClassMap};
+use serde_json::{json, Value};
+
+/// The floor map with everything right of x = 120 unobserved (transparent).
+fn partial_png(truth: &ClassMap, known_until_x: u32) -> Vec<u8> {
+    let rgb = truth.to_rgb();
+    let img = RgbaImage::from_fn(224, 224, |x, y| {
+        let p = rgb.get_pixel(x, y).0;
+        Rgba([p[0], p[1], p[2], if x < known_until_x { 255 } else { 0 }])
+    });
+    let mut out = Vec::new();
+    image::DynamicImage::ImageRgba8(img)
+        .write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
+        .unwrap();
+    out
+}
+
+async fn post(app: &axum::Router, uri: &str, body: Value) -> (StatusCode, Value) {
+    let (s, _, b) = send(app, post_json(uri, &body)).await;
+    let v = serde_json::from_slice(&b).unwrap_or(Value::Null);
+    (s, v)
+}
+
+#[tokio::test]
+async fn navigate_paths_join_robot_and_goal_and_never_cross_known_walls() {
+    // The `nearest` baseline as the predictor: a deterministic prediction with a path to the
+    // goal (a random tiny model may legitimately predict walls everywhere).
+    let (app, _) = app_with(mapmae::server::ServerConfig::for_model("nearest")).await;
+    let truth = floor_map();
+    let map = partial_png(&truth, 120);
+    for prediction in [true, false] {
+        let body = json!({"map": {"image": b64(&map)}, "robot": {"x": 40, "y": 40}, "goal": {"x": 180, "y": 180},
+                          "prediction": prediction, "include_prediction": true, "include_costmap": true, "max_step": 400});
+        let (s, v) = post(&app, "/v1/plan/navigate", body).await;
+        assert_eq!(s, StatusCode::OK, "{v}");
+        let path = v["path"].as_array().unwrap();
+        assert_eq!(path[0], json!({"x": 40, "y": 40}));
+        assert_eq!(path[path.len() - 1], json!({"x": 180, "y": 180}));
+        for w in path.windows(2) {
+            let (ax, ay) = (w[0]["x"].as_i64().unwrap(), w[0]["y"].as_i64().unwrap());
+            let (bx, by) = (w[1]["x"].as_i64().unwrap(), w[1]["y"].as_i64().unwrap());
+            assert!((ax - bx).abs() <= 1 && (ay - by).abs() <= 1, "path jumps");
+        }
+        for c in path {
+            let (x, y) = (
+                c["x"].as_u64().unwrap() as usize,
+                c["y"].as_u64().unwrap() as usize,
+            );
+            if x < 120 {
+                assert_eq!(
+                    truth.get(x, y),
+                    Class::Free,
+                    "path crosses a known wall at ({x},{y})"
+                );
+            }
+        }
+        let wi = v["waypoint_index"].as_u64().unwrap() as usize;
+        assert!(wi <= 400);
+        assert_eq!(v["waypoint"], path[wi]);
+        assert_eq!(v["prediction_used"], json!(prediction));
+        assert_eq!(v["prediction_png"].is_string(), prediction);
+        assert!(v["costmap_png"].is_string());
+        if !prediction {
+            // Without prediction the robot stops at the frontier of what it observed.
+            assert_eq!(v["limit"], "frontier");
+            assert!(v["waypoint"]["x"].as_u64().unwrap() < 120);
+        }
+    }
+}
+
+#[tokio::test]
+async fn navigate_with_uncertainty_penalty_and_grid_coordinates() {
+    let app = app().await;
+    let truth = floor_map();
+    let map = partial_png(&truth, 120);
+    let body = json!({"map": {"image": b64(&map)}, "robot": {"x": 40, "y": 183}, "goal": {"x": 60, "y": 43},
+                      "coords": "grid", "unknown_policy": {"kind": "predicted_with_penalty", "threshold": 0.01, "penalty": 5.0},
+                      "uncertainty": {"n": 3, "sigma": 0.05, "seed": 1}});
+    let (s, v) = post(&app, "/v1/plan/navigate", body).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    // Grid y is flipped: robot (40, 183) in grid rows is image (40, 40).
+    assert_eq!(v["path"][0], json!({"x": 40, "y": 183}));
+    assert_eq!(v["reached"], json!(false));
+}
+
+#[tokio::test]
+async fn navigate_bad_requests_are_422_with_a_message() {
+    let app = app().await;
+    let map = b64(&png(&floor_map().to_rgb()));
+    let cases = [
+        (
+            "robot in wall",
+            json!({"map": {"image": map}, "robot": {"x": 21, "y": 21}, "goal": {"x": 100, "y": 100}}),
+        ),
+        (
+            "goal outside map",
+            json!({"map": {"image": map}, "robot": {"x": 40, "y": 40}, "goal": {"x": 500, "y": 100}}),
+        ),
+        (
+            "goal in outside area",
+            json!({"map": {"image": map}, "robot": {"x": 40, "y": 40}, "goal": {"x": 5, "y": 5}}),
+        ),
+        (
+            "zero max step",
+            json!({"map": {"image": map}, "robot": {"x": 40, "y": 40}, "goal": {"x": 100, "y": 100}, "max_step": 0}),
+        ),
+        (
+            "nan inflation",
+            json!({"map": {"image": map}, "robot": {"x": 40, "y": 40}, "goal": {"x": 100, "y": 100}, "costmap": {"inflation_radius": -1.0}}),
+        ),
+        (
+            "policy without prediction",
+            json!({"map": {"image": map}, "robot": {"x": 40, "y": 40}, "goal": {"x": 100, "y": 100}, "prediction": false, "unknown_policy": {"kind": "predicted"}}),
+        ),
+        (
+            "rgb map",
+            json!({"map": {"image": map, "modality": "rgb"}, "robot": {"x": 40, "y": 40}, "goal": {"x": 100, "y": 100}}),
+        ),
+    ];
+    for (name, body) in cases {
+        let (s, v) = post(&app, "/v1/plan/navigate", body).await;
+        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{name}: {v}");
+        assert_eq!(v["error_type"], "validation", "{name}");
+        assert!(!v["error"].as_str().unwrap().is_empty());
+    }
+}
+
+#[tokio::test]
+async fn explore_targets_are_distinct_for_every_algorithm() {
+    let app = app().await;
+    let truth = floor_map();
+    let map = partial_png(&truth, 80);
+    for algo in ["lawnmower", "kmeans_u", "kmeans_r", "kmeans_u2"] {
+        let body = json!({"map": {"image": b64(&map)}, "robots": [{"x": 30, "y": 30}, {"x": 50, "y": 100}, {"x": 40, "y": 180}],
+                          "algorithm": algo, "seed": 3, "uncertainty": {"n": 3}});
+        let (s, v) = post(&app, "/v1/plan/explore", body.clone()).await;
+        assert_eq!(s, StatusCode::OK, "{algo}: {v}");
+        let t = v["targets"].as_array().unwrap();
+        assert_eq!(t.len(), 3);
+        for i in 0..3 {
+            for j in i + 1..3 {
+                assert_ne!(t[i], t[j], "{algo}: robots {i} and {j} share a target");
+            }
+        }
+        assert!(v["prediction_png"].is_string());
+        assert!((v["explored_fraction"].as_f64().unwrap() - 80.0 / 224.0).abs() < 1e-9);
+        // Deterministic for a seed.
+        let (_, v2) = post(&app, "/v1/plan/explore", body).await;
+        assert_eq!(v["targets"], v2["targets"], "{algo} is not deterministic");
+        if algo == "kmeans_u2" {
+            assert!(v["variance_threshold"].as_f64().is_some());
+        }
+    }
+}
+
+#[tokio::test]
+async fn explore_bad_requests_are_422_with_a_message() {
+    let app = app().await;
+    let map = b64(&partial_png(&floor_map(), 80));
+    let many: Vec<Value> = (0..10_000)
+        .map(|i| json!({"x": 30 + i % 50, "y": 30}))
+        .collect();
+    let cases = [
+        (
+            "zero robots",
+            json!({"map": {"image": map}, "robots": [], "algorithm": "kmeans_u"}),
+        ),
+        (
+            "10000 robots",
+            json!({"map": {"image": map}, "robots": many, "algorithm": "kmeans_u"}),
+        ),
+        (
+            "10000 robots u2",
+            json!({"map": {"image": map}, "robots": many, "algorithm": "kmeans_u2"}),
+        ),
+        (
+            "robot in wall",
+            json!({"map": {"image": map}, "robots": [{"x": 21, "y": 50}], "algorithm": "kmeans_u"}),
+        ),
+        (
+            "robot off map",
+            json!({"map": {"image": map}, "robots": [{"x": 400, "y": 50}], "algorithm": "lawnmower"}),
+        ),
+        (
+            "footprint too large",
+            json!({"map": {"image": map}, "robots": [{"x": 40, "y": 50}], "algorithm": "kmeans_u", "footprint": 1000}),
+        ),
+        (
+            "bad quantile",
+            json!({"map": {"image": map}, "robots": [{"x": 40, "y": 50}], "algorithm": "kmeans_u2", "variance_quantile": 1.5}),
+        ),
+    ];
+    for (name, body) in cases {
+        let (s, v) = post(&app, "/v1/plan/explore", body).await;
+        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{name}: {v}");
+        assert_eq!(v["error_type"], "validation", "{name}");
+    }
+    let (s, v) = post(
+        &app,
+        "/v1/plan/explore",
+        json!({"map": {"image": map}, "robots": [{"x": 40, "y": 50}], "algorithm": "spiral"}),
+    )
+    .await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
+}
