@@ -35,7 +35,12 @@ fn next_token<'a>(bytes: &'a [u8], pos: &mut usize) -> Option<&'a [u8]> {
     (start < *pos).then(|| &bytes[start..*pos])
 }
 
-fn header_number(bytes: &[u8], pos: &mut usize, path: &Path, what: &str) -> Result<usize, DatasetError> {
+fn header_number(
+    bytes: &[u8],
+    pos: &mut usize,
+    path: &Path,
+    what: &str,
+) -> Result<usize, DatasetError> {
     let tok = next_token(bytes, pos).ok_or_else(|| pgm_err(path, format!("missing {what}")))?;
     std::str::from_utf8(tok)
         .ok()
@@ -109,12 +114,13 @@ pub fn read_gray(path: &Path) -> Result<GrayImage, DatasetError> {
     if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
         return decode_pgm(&bytes, path);
     }
-    let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png).map_err(|e| {
-        DatasetError::Image {
-            path: path.to_path_buf(),
-            source: e,
-        }
-    })?;
+    let img =
+        image::load_from_memory_with_format(&bytes, image::ImageFormat::Png).map_err(|e| {
+            DatasetError::Image {
+                path: path.to_path_buf(),
+                source: e,
+            }
+        })?;
     Ok(average_channels(&img))
 }
 

@@ -97,7 +97,11 @@ impl Licence {
     pub fn is_permissive(self) -> bool {
         matches!(
             self,
-            Licence::Mit | Licence::Bsd3Clear | Licence::Bsd | Licence::Apache2 | Licence::Generated
+            Licence::Mit
+                | Licence::Bsd3Clear
+                | Licence::Bsd
+                | Licence::Apache2
+                | Licence::Generated
         )
     }
 }
@@ -270,26 +274,28 @@ pub(crate) fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     Ok(v)
 }
 
-/// Turns windows of one map into samples with ids `source/building/stem/xXXXX_yYYYY`.
+/// Turns windows of one map into samples with ids `source/building[/stem]/xXXXX_yYYYY`
+/// (the stem names the file when a building has several maps).
 pub(crate) fn window_samples(
     map: &ClassMap,
     source: Source,
     building: &str,
-    stem: &str,
+    stem: Option<&str>,
     licence: Licence,
     opts: &WindowOptions,
 ) -> Result<Vec<MapSample>, DatasetError> {
     Ok(window::cut_windows(map, opts)?
         .into_iter()
         .map(|w| MapSample {
-            id: format!(
-                "{}/{}/{}/x{:04}_y{:04}",
-                source.name(),
-                building,
-                stem,
-                w.x,
-                w.y
-            ),
+            id: match stem {
+                Some(stem) => format!(
+                    "{}/{building}/{stem}/x{:04}_y{:04}",
+                    source.name(),
+                    w.x,
+                    w.y
+                ),
+                None => format!("{}/{building}/x{:04}_y{:04}", source.name(), w.x, w.y),
+            },
             source,
             building: building.to_string(),
             licence,

@@ -1,7 +1,9 @@
-//! Binary-image tools the converters share: flood fills, connected components, an exact
-//! Euclidean distance transform, and disk dilation/closing built on it.
+//! Binary-image tools the converters share: flood fills, connected components and an exact
+//! Euclidean distance transform.
 //!
 //! Masks are row-major `&[bool]` of `w * h`; callers guarantee the length (all are built here).
+
+use crate::grid::{Class, ClassMap};
 
 /// Value standing for "no feature pixel" in the distance transform; finite so the lower-envelope
 /// arithmetic never meets inf - inf.
@@ -21,21 +23,19 @@ fn neighbours4(i: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
     .flatten()
 }
 
-/// Neighbours of pixel `i` for 4- or 8-connectivity, clipped to the image.
-fn neighbours(i: usize, w: usize, h: usize, eight: bool) -> Vec<usize> {
-    let mut v: Vec<usize> = neighbours4(i, w, h).collect();
-    if eight {
-        let x = i % w;
-        let y = i / w;
-        for (dx, dy) in [(-1i64, -1i64), (1, -1), (-1, 1), (1, 1)] {
-            let nx = x as i64 + dx;
-            let ny = y as i64 + dy;
-            if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h {
-                v.push(ny as usize * w + nx as usize);
-            }
-        }
-    }
-    v
+/// The four diagonal neighbours of pixel `i`, clipped to the image.
+fn diagonals(i: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    let x = i % w;
+    let y = i / w;
+    let (l, r, u, d) = (x > 0, x + 1 < w, y > 0, y + 1 < h);
+    [
+        (l && u).then(|| i - w - 1),
+        (r && u).then(|| i - w + 1),
+        (l && d).then(|| i + w - 1),
+        (r && d).then(|| i + w + 1),
+    ]
+    .into_iter()
+    .flatten()
 }
 
 /// Pixels of `passable` 4-connected to the given seed pixels (seeds that are not passable are
@@ -109,7 +109,8 @@ pub fn components(mask: &[bool], w: usize, h: usize, eight: bool) -> (Vec<u32>, 
             if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
                 c.touches_border = true;
             }
-            for n in neighbours(i, w, h, eight) {
+            let diag = diagonals(i, w, h).filter(|_| eight);
+            for n in neighbours4(i, w, h).chain(diag) {
                 if mask[n] && labels[n] == 0 {
                     labels[n] = id;
                     stack.push(n);
@@ -162,59 +163,87 @@ fn edt_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
 }
 
 /// Exact squared Euclidean distance from every pixel to the nearest `feature` pixel (0 on
-/// features; about 1e20 when there is none).
+/// features; about 1e20 when there is none). Meijster-style: a binary image's column pass is
+/// two row-major scans of vertical distances, then the exact lower-envelope pass runs along
+/// rows; both stay cache-friendly on multi-megapixel maps.
 pub fn edt_sq(feature: &[bool], w: usize, h: usize) -> Vec<f64> {
-    let mut grid: Vec<f64> = feature.iter().map(|&f| if f { 0.0 } else { FAR }).collect();
-    let n = w.max(h);
-    let mut f = vec![0.0; n];
-    let mut d = vec![0.0; n];
-    let mut v = vec![0usize; n];
-    let mut z = vec![0.0; n + 1];
-    for x in 0..w {
-        for y in 0..h {
-            f[y] = grid[y * w + x];
-        }
-        edt_1d(&f[..h], &mut d[..h], &mut v, &mut z);
-        for y in 0..h {
-            grid[y * w + x] = d[y];
-        }
-    }
-    for y in 0..h {
-        f[..w].copy_from_slice(&grid[y * w..(y + 1) * w]);
-        edt_1d(&f[..w], &mut d[..w], &mut v, &mut z);
-        grid[y * w..(y + 1) * w].copy_from_slice(&d[..w]);
-    }
-    grid
-}
-
-/// Pixels within Euclidean distance `r` of the mask (a disk dilation).
-pub fn dilate(mask: &[bool], w: usize, h: usize, r: f64) -> Vec<bool> {
-    let r2 = r * r;
-    edt_sq(mask, w, h).into_iter().map(|d| d <= r2).collect()
-}
-
-/// Disk closing (dilate then erode by `r`): seals gaps up to about `2r` wide. Beyond the image
-/// border counts as background.
-pub fn close(mask: &[bool], w: usize, h: usize, r: f64) -> Vec<bool> {
-    let dil = dilate(mask, w, h, r);
-    // Erosion = complement of the dilation of the complement; the border pad makes pixels
-    // near the edge erode as if the outside were background.
-    let pw = w + 2;
-    let ph = h + 2;
-    let mut bg = vec![true; pw * ph];
+    let far = (w + h + 1) as u32;
+    let mut g = vec![far; w * h];
     for y in 0..h {
         for x in 0..w {
-            bg[(y + 1) * pw + x + 1] = !dil[y * w + x];
+            let i = y * w + x;
+            g[i] = if feature[i] {
+                0
+            } else if y > 0 {
+                g[i - w].saturating_add(1).min(far)
+            } else {
+                far
+            };
         }
     }
-    let grown = dilate(&bg, pw, ph, r);
-    let mut out = vec![false; w * h];
-    for y in 0..h {
+    for y in (0..h.saturating_sub(1)).rev() {
         for x in 0..w {
-            out[y * w + x] = !grown[(y + 1) * pw + x + 1];
+            let i = y * w + x;
+            let below = g[i + w].saturating_add(1);
+            if below < g[i] {
+                g[i] = below;
+            }
         }
+    }
+    let mut out = vec![0.0; w * h];
+    let mut f = vec![0.0; w];
+    let mut v = vec![0usize; w];
+    let mut z = vec![0.0; w + 1];
+    for y in 0..h {
+        for (fx, &gx) in f.iter_mut().zip(&g[y * w..(y + 1) * w]) {
+            *fx = if gx >= far {
+                FAR
+            } else {
+                (gx as f64) * (gx as f64)
+            };
+        }
+        edt_1d(&f, &mut out[y * w..(y + 1) * w], &mut v, &mut z);
     }
     out
+}
+
+/// Turns every run of outside of at most `max_run` px along a row or a column that has
+/// `bound` at both ends into `fill`. Both passes read the map as it was on entry, so the
+/// result does not depend on their order.
+pub fn fill_short_runs(map: &mut ClassMap, max_run: usize, bound: Class, fill: Class) {
+    let (w, h) = (map.width, map.height);
+    let src = map.data.clone();
+    let mut pass = |idx: &[usize]| {
+        let mut i = 0;
+        while i < idx.len() {
+            if src[idx[i]] != Class::Outside {
+                i += 1;
+                continue;
+            }
+            let start = i;
+            while i < idx.len() && src[idx[i]] == Class::Outside {
+                i += 1;
+            }
+            let closed =
+                start > 0 && src[idx[start - 1]] == bound && i < idx.len() && src[idx[i]] == bound;
+            if closed && i - start <= max_run {
+                for &j in &idx[start..i] {
+                    map.data[j] = fill;
+                }
+            }
+        }
+    };
+    let mut line = Vec::with_capacity(w.max(h));
+    for y in 0..h {
+        line.clear();
+        line.extend(y * w..(y + 1) * w);
+        pass(&line);
+    }
+    for x in 0..w {
+        line.clear();
+        line.extend((0..h).map(|y| y * w + x));
+        pass(&line);
+    }
 }
 
 #[cfg(test)]
@@ -246,10 +275,14 @@ mod tests {
                     s ^= s << 13;
                     s ^= s >> 7;
                     s ^= s << 17;
-                    s % (5 + seed * 9) == 0
+                    s.is_multiple_of(5 + seed * 9)
                 })
                 .collect();
-            assert_eq!(edt_sq(&feature, w, h), brute_edt(&feature, w, h), "seed {seed}");
+            assert_eq!(
+                edt_sq(&feature, w, h),
+                brute_edt(&feature, w, h),
+                "seed {seed}"
+            );
         }
         let none = vec![false; 12];
         assert!(edt_sq(&none, 4, 3).iter().all(|&d| d >= FAR));
@@ -289,71 +322,5 @@ mod tests {
         let (_, c8) = components(&mask, 5, 4, true);
         assert_eq!(c8.len(), 2);
         assert_eq!(c8[1].size, 4);
-    }
-
-    fn brute_close(mask: &[bool], w: usize, h: usize, r: f64) -> Vec<bool> {
-        let ri = r.ceil() as i64;
-        let r2 = r * r;
-        let within = |x: usize, y: usize, f: &dyn Fn(i64, i64) -> bool, any: bool| {
-            for dy in -ri..=ri {
-                for dx in -ri..=ri {
-                    if ((dx * dx + dy * dy) as f64) <= r2 && f(x as i64 + dx, y as i64 + dy) == any {
-                        return any;
-                    }
-                }
-            }
-            !any
-        };
-        let inside = |x: i64, y: i64| x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h;
-        let dil: Vec<bool> = (0..w * h)
-            .map(|i| {
-                within(i % w, i / w, &|x, y| inside(x, y) && mask[y as usize * w + x as usize], true)
-            })
-            .collect();
-        (0..w * h)
-            .map(|i| {
-                within(i % w, i / w, &|x, y| inside(x, y) && dil[y as usize * w + x as usize], false)
-            })
-            .collect()
-    }
-
-    #[test]
-    fn closing_matches_brute_force() {
-        let (w, h) = (19, 15);
-        let mut s = 0x2545_F491_4F6C_DD1Du64;
-        let mask: Vec<bool> = (0..w * h)
-            .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 7;
-                s ^= s << 17;
-                s % 7 == 0
-            })
-            .collect();
-        for r in [1.0, 1.5, 2.0, 3.0] {
-            assert_eq!(close(&mask, w, h, r), brute_close(&mask, w, h, r), "r {r}");
-        }
-    }
-
-    #[test]
-    fn closing_seals_a_gap_in_a_thick_wall() {
-        // A 3 px wall at x = 9..12 with a 4 px gap (rows 9..13), on a 21x21 image.
-        let (w, h) = (21, 21);
-        let mut wall = vec![false; w * h];
-        for y in 2..19 {
-            for x in 9..12 {
-                if !(9..13).contains(&y) {
-                    wall[y * w + x] = true;
-                }
-            }
-        }
-        let closed = close(&wall, w, h, 3.0);
-        for y in 2..19 {
-            assert!(closed[y * w + 10], "row {y}");
-        }
-        // Closing does not grow the wall sideways.
-        assert!(!closed[5 * w + 12] && !closed[5 * w + 8]);
-        assert!(!close(&wall, w, h, 1.0)[10 * w + 10]);
-        let d = dilate(&wall, w, h, 1.0);
-        assert!(d[5 * w + 12] && !d[5 * w + 13]);
     }
 }

@@ -23,6 +23,9 @@ pub struct WindowOptions {
     pub min_free: f64,
     /// Windows with more free space than this fraction have nothing to predict: dropped.
     pub max_free: f64,
+    /// Windows with fewer wall cells than this fraction (open outdoor areas of a campus SLAM
+    /// run, say) teach no structure: dropped.
+    pub min_occupied: f64,
 }
 
 impl Default for WindowOptions {
@@ -32,6 +35,7 @@ impl Default for WindowOptions {
             stride: MAP_SIZE / 2,
             min_free: 0.10,
             max_free: 0.95,
+            min_occupied: 0.005,
         }
     }
 }
@@ -81,7 +85,9 @@ pub fn cut_windows(map: &ClassMap, opts: &WindowOptions) -> Result<Vec<Window>, 
         &padded
     } else {
         if map.data.len() != map.width * map.height {
-            return Err(DatasetError::InvalidArgument("class map size mismatch".into()));
+            return Err(DatasetError::InvalidArgument(
+                "class map size mismatch".into(),
+            ));
         }
         map
     };
@@ -95,8 +101,10 @@ pub fn cut_windows(map: &ClassMap, opts: &WindowOptions) -> Result<Vec<Window>, 
                 w.data[r * opts.size..(r + 1) * opts.size]
                     .copy_from_slice(&src.data[s..s + opts.size]);
             }
-            let free = w.counts()[Class::Free as usize] as f64 / area;
-            if free >= opts.min_free && free <= opts.max_free {
+            let c = w.counts();
+            let free = c[Class::Free as usize] as f64 / area;
+            let occupied = c[Class::Occupied as usize] as f64 / area;
+            if free >= opts.min_free && free <= opts.max_free && occupied >= opts.min_occupied {
                 out.push(Window { x, y, map: w });
             }
         }
@@ -131,12 +139,16 @@ mod tests {
             stride: 112,
             min_free: 0.0,
             max_free: 1.0,
+            min_occupied: 0.0,
         };
         let ws = cut_windows(&m, &opts).unwrap();
         // Height padded to 224 (37 rows above), width 300 -> origins 0, 76.
         assert_eq!(ws.len(), 2);
         assert_eq!((ws[0].x, ws[0].y, ws[1].x), (0, 0, 76));
-        assert_eq!(ws[0].map.counts(), [150 * 150, 0, 224 * 224 - 150 * 150]);
+        assert_eq!(
+            ws[0].map.counts(),
+            [150 * 150, 1, 224 * 224 - 150 * 150 - 1]
+        );
         assert_eq!(ws[1].map.counts(), [74 * 150, 1, 224 * 224 - 74 * 150 - 1]);
         assert_eq!(ws[1].map.get(200 - 76, 70 + 37), Class::Occupied);
         let strict = WindowOptions {
@@ -146,6 +158,12 @@ mod tests {
         let kept = cut_windows(&m, &strict).unwrap();
         assert_eq!(kept.len(), 1);
         assert_eq!(kept[0].x, 0);
+        // One wall cell in 224² is under any positive wall minimum.
+        let walled = WindowOptions {
+            min_occupied: 1e-4,
+            ..opts
+        };
+        assert!(cut_windows(&m, &walled).unwrap().is_empty());
     }
 
     #[test]

@@ -1,0 +1,659 @@
+//! Loader tests on the committed fixtures (`tests/fixtures/data`), on synthetic maps written
+//! to a temporary folder, and - when `../shared/data` sits beside the checkout, as in CI - on
+//! the whole real dataset.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use super::*;
+use crate::grid::{Class, ClassMap, MAP_SIZE};
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/data")
+}
+
+fn shared_data() -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    p.join("README.md").is_file().then_some(p)
+}
+
+fn any_licence() -> LoadOptions {
+    LoadOptions {
+        licences: LicenceFilter::Any,
+        ..Default::default()
+    }
+}
+
+fn only(source: Source) -> LoadOptions {
+    LoadOptions {
+        sources: vec![source],
+        ..any_licence()
+    }
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let dst = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_dir(&p, &dst);
+        } else {
+            std::fs::copy(&p, &dst).unwrap();
+        }
+    }
+}
+
+/// Raw samples of a binary PGM, parsed independently of the loader: the raster is the last
+/// `w * h` bytes.
+fn pgm_samples(path: &Path, w: usize, h: usize) -> Vec<u8> {
+    let bytes = std::fs::read(path).unwrap();
+    bytes[bytes.len() - w * h..].to_vec()
+}
+
+#[test]
+fn r2v_fixture_plans() {
+    let dir = fixtures().join("r2v-floorplans");
+    let (samples, stats) = r2v::load_with_stats(&dir, &only(Source::R2v)).unwrap();
+    let ids: Vec<&str> = samples.iter().map(|s| s.id.as_str()).collect();
+    assert_eq!(
+        ids,
+        [
+            "r2v/00_04_3683ef8c7d3d97b5d9231ea1566b/0001",
+            "r2v/00_0e_03dcfe5bf7c30a6b1a4a594dc6fa/0002",
+            "r2v/09_ec_84fddc3b9e2acb4f43d450f23c99/0002",
+        ]
+    );
+    // Two plans are flagged; both have a seed outside; the pocket fill resolves one of them
+    // (the other's balcony has no walls at all).
+    assert_eq!(
+        stats,
+        r2v::LeakStats {
+            flagged: 2,
+            detected: 2,
+            resolved: 1
+        }
+    );
+    for s in &samples {
+        assert_eq!((s.map.width, s.map.height), (MAP_SIZE, MAP_SIZE));
+        assert_eq!(s.licence, Licence::Mit);
+        // The padding (8 px minus the 1 px of the wall stamp) is always outside.
+        for i in 0..MAP_SIZE {
+            for (x, y) in [(i, 0), (i, 6), (0, i), (6, i), (223, i), (218, i), (i, 218)] {
+                assert_eq!(s.map.get(x, y), Class::Outside, "{} ({x},{y})", s.id);
+            }
+        }
+    }
+    // Regression counts (free, occupied, outside) of the current recipe.
+    let counts: Vec<[usize; 3]> = samples.iter().map(|s| s.map.counts()).collect();
+    assert_eq!(
+        counts,
+        [
+            [8196, 2860, 39120],
+            [9031, 2499, 38646],
+            [13181, 2602, 34393]
+        ]
+    );
+    // Furniture only ever turns pixels occupied.
+    let furn = r2v::load(
+        &dir,
+        &LoadOptions {
+            r2v_furniture: true,
+            ..only(Source::R2v)
+        },
+    )
+    .unwrap();
+    for (a, b) in samples.iter().zip(&furn) {
+        assert!(b.id.ends_with("/furniture"));
+        assert!(b.map.counts()[1] > a.map.counts()[1], "{}", b.id);
+        for (&ca, &cb) in a.map.data.iter().zip(&b.map.data) {
+            assert!(ca == cb || cb == Class::Occupied);
+        }
+    }
+}
+
+#[test]
+fn kth_fixture_map() {
+    let dir = fixtures().join("kth-mapex");
+    let native = kth::read_map(&dir.join("50052752")).unwrap();
+    // Independent reading of the literal recipe.
+    let occ = image::open(dir.join("50052752/occ_map.png"))
+        .unwrap()
+        .to_luma8();
+    let val = image::open(dir.join("50052752/valid_space.png"))
+        .unwrap()
+        .to_luma8();
+    assert_eq!(
+        (native.width, native.height),
+        (occ.width() as usize, occ.height() as usize)
+    );
+    let mut literal = [0usize; 3];
+    for (i, (o, v)) in occ.as_raw().iter().zip(val.as_raw()).enumerate() {
+        let c = native.data[i];
+        if *o == 0 {
+            literal[1] += 1;
+            assert_eq!(c, Class::Occupied);
+        } else if *v > 0 {
+            literal[0] += 1;
+            assert_eq!(c, Class::Free);
+        } else {
+            // The repairs only ever touch these pixels.
+            literal[2] += 1;
+        }
+    }
+    assert_eq!(literal, [163454, 26364, 11398]);
+    let c = native.counts();
+    // The repairs move outside pixels to free (separators) and occupied (wall cores).
+    assert!(
+        c[0] > literal[0] && c[1] > literal[1] && c[2] < literal[2],
+        "{c:?}"
+    );
+    assert_eq!(c.iter().sum::<usize>(), literal.iter().sum::<usize>());
+    let windows = kth::load(&dir, &only(Source::Kth)).unwrap();
+    assert!(!windows.is_empty());
+    for w in &windows {
+        assert_eq!(w.building, "500527");
+        assert_eq!(w.licence, Licence::Bsd3Clear);
+        assert!(w.id.starts_with("kth/500527/50052752/x"));
+        assert_eq!((w.map.width, w.map.height), (MAP_SIZE, MAP_SIZE));
+    }
+}
+
+#[test]
+fn slam_fixture_map_matches_map_server_thresholds() {
+    let dir = fixtures().join("slam-maps");
+    let folder = dir.join("yujin_yujin_inno_room");
+    let (native, res) = slam::read_map(&folder).unwrap();
+    assert_eq!((native.width, native.height, res), (184, 193, 0.05));
+    // map_server with occupied 0.65 / free 0.196: p = (255 - v) / 255, so free is v >= 206
+    // and occupied is v <= 89; the border is unknown (205), so no exterior rule applies.
+    let raw = pgm_samples(&folder.join("yujin_inno_room.pgm"), 184, 193);
+    let mut expect = [0usize; 3];
+    for &v in &raw {
+        let c = if v >= 206 {
+            0
+        } else if v <= 89 {
+            1
+        } else {
+            2
+        };
+        expect[c] += 1;
+    }
+    assert_eq!(native.counts(), expect);
+    assert_eq!(expect, [16550, 1899, 17063]);
+    // 0.1 m/px: 92x97, one letterboxed window.
+    let opts = LoadOptions {
+        window: WindowOptions {
+            min_free: 0.0,
+            min_occupied: 0.0,
+            ..WindowOptions::default()
+        },
+        ..only(Source::Slam)
+    };
+    let w = slam::load(&dir, &opts).unwrap();
+    assert_eq!(w.len(), 1);
+    assert_eq!(w[0].id, "slam/yujin_yujin_inno_room/x0000_y0000");
+    assert_eq!(w[0].licence, Licence::Bsd);
+    let pooled = pool::rescale_to_resolution(&native, 0.05, 0.1).unwrap();
+    assert_eq!((pooled.width, pooled.height), (92, 97));
+    let c = pooled.counts();
+    assert_eq!(w[0].map.counts(), [c[0], c[1], c[2] + 224 * 224 - 92 * 97]);
+}
+
+/// Writes a P5 PGM.
+fn write_pgm(path: &Path, w: usize, h: usize, px: &[u8]) {
+    let mut b = format!("P5\n# test\n{w} {h}\n255\n").into_bytes();
+    b.extend_from_slice(px);
+    std::fs::write(path, b).unwrap();
+}
+
+#[test]
+fn slam_special_cases_on_synthetic_maps() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (w, h) = (40usize, 30usize);
+    // Unknown 205 everywhere, a free 20x10 block, a 20-px wall row below it.
+    let mut px = vec![205u8; w * h];
+    for y in 10..20 {
+        for x in 10..30 {
+            px[y * w + x] = 254;
+        }
+    }
+    for x in 10..30 {
+        px[20 * w + x] = 0;
+    }
+    // Trinary with free_thresh 0.25: 205 must stay unknown (the cap), not become free.
+    let a = tmp.path().join("trinary");
+    std::fs::create_dir_all(&a).unwrap();
+    write_pgm(&a.join("m.pgm"), w, h, &px);
+    std::fs::write(
+        a.join("m.yaml"),
+        "image: m.pgm\nmode: trinary\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.25\n",
+    )
+    .unwrap();
+    let (m, _) = slam::read_map(&a).unwrap();
+    assert_eq!(m.counts(), [200, 20, 1200 - 220]);
+    // Negate flips the reading: 254 -> p 0.996 occupied, 0 -> p 0 free, 205 -> 0.804 occupied.
+    std::fs::write(
+        a.join("m.yaml"),
+        "image: m.pgm\nresolution: 0.05\nnegate: 1\noccupied_thresh: 0.9\nfree_thresh: 0.196\n",
+    )
+    .unwrap();
+    let (m, _) = slam::read_map(&a).unwrap();
+    assert_eq!(m.counts(), [20, 200, 980]);
+    // A yaml naming a missing image falls back to the folder's only image (porto.yaml).
+    std::fs::write(
+        a.join("m.yaml"),
+        "image: map.pgm\nresolution: 0.05\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+    )
+    .unwrap();
+    assert_eq!(slam::read_map(&a).unwrap().0.counts(), [200, 20, 980]);
+    std::fs::write(a.join("m.yaml"), "image: m.pgm\nresolution: -1\n").unwrap();
+    assert!(matches!(slam::read_map(&a), Err(DatasetError::Yaml { .. })));
+
+    // Stage world without yaml: resolution from the floorplan size, fixed gray rule, and
+    // 206 is unknown.
+    let s = tmp.path().join("stage");
+    std::fs::create_dir_all(&s).unwrap();
+    let stage: Vec<u8> = px.iter().map(|&v| if v == 205 { 206 } else { v }).collect();
+    write_pgm(&s.join("world.pgm"), w, h, &stage);
+    std::fs::write(
+        s.join("x.world"),
+        "floorplan\n(\n  name \"w\"\n  bitmap \"world.pgm\"\n  size [8.000 6.000 0.500]\n)\n",
+    )
+    .unwrap();
+    let (m, res) = slam::read_map(&s).unwrap();
+    assert!((res - 0.2).abs() < 1e-12);
+    assert_eq!(m.counts(), [200, 20, 980]);
+
+    // Black exterior (ASCII P2): 0 around a 10x10 free room with a 1-px wall of gray 0.
+    let b = tmp.path().join("black");
+    std::fs::create_dir_all(&b).unwrap();
+    let (bw, bh) = (30usize, 20usize);
+    let mut text = format!("P2\n{bw} {bh}\n255\n");
+    for y in 0..bh {
+        let row: Vec<String> = (0..bw)
+            .map(|x| {
+                if (10..20).contains(&x) && (5..15).contains(&y) {
+                    "254"
+                } else {
+                    "0"
+                }
+                .to_string()
+            })
+            .collect();
+        text.push_str(&row.join(" "));
+        text.push('\n');
+    }
+    std::fs::write(b.join("b.pgm"), text).unwrap();
+    std::fs::write(
+        b.join("b.yaml"),
+        "image: b.pgm\nresolution: 0.05\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+    )
+    .unwrap();
+    let (m, _) = slam::read_map(&b).unwrap();
+    // Rim of Euclidean radius 2 around the 10x10 room: 4 sides x 10 x 2 + 4 corners x 2
+    // cells (dx, dy in 1..=2 with dx² + dy² <= 4: none... (1,1) only) = 80 + 4.
+    assert_eq!(m.counts(), [100, 84, 600 - 184]);
+    assert_eq!(m.get(9, 5), Class::Occupied);
+    assert_eq!(m.get(7, 5), Class::Outside);
+    assert_eq!(
+        slam::detect_exterior(&ClassMap::filled(3, 3, Class::Occupied)),
+        slam::Exterior::Black
+    );
+}
+
+#[test]
+fn slam_drawn_plan_with_white_exterior() {
+    // 0.1 m/px drawing: a 60x40 room outlined by a 2 px black wall with a 6 px (0.6 m) door
+    // gap, white everywhere else, plus a stray label blob and a gray dimension line outside.
+    let (w, h) = (100usize, 80usize);
+    let mut g = image::GrayImage::from_pixel(w as u32, h as u32, image::Luma([255]));
+    let mut ink = |x: usize, y: usize, v: u8| g.put_pixel(x as u32, y as u32, image::Luma([v]));
+    for x in 20..80 {
+        for t in 0..2 {
+            if !(45..51).contains(&x) {
+                ink(x, 20 + t, 0);
+            }
+            ink(x, 58 + t, 0);
+        }
+    }
+    for y in 20..60 {
+        for t in 0..2 {
+            ink(20 + t, y, 0);
+            ink(78 + t, y, 0);
+        }
+    }
+    for x in 5..9 {
+        for y in 5..8 {
+            ink(x, y, 0); // label: 12 px, under MIN_MARK_M2 (20 px at 0.1 m/px)
+        }
+    }
+    for x in 20..80 {
+        ink(x, 12, 150); // dimension line, unknown under map_server thresholds
+    }
+    let t = slam::Thresholds::MapServer {
+        negate: false,
+        occupied: 0.65,
+        free: 0.196,
+    };
+    let m = slam::classify_drawn(&g, t, 0.1);
+    // Interior white: 56 x 36 = 2016 px plus the door gap's inner row. The outer row is
+    // flush with the wall's outer face, so exterior disks reach it: it is not free, and the
+    // wall rule makes it a 1 px wall across the opening.
+    assert_eq!(m.counts()[0], 56 * 36 + 6);
+    assert_eq!(m.get(50, 40), Class::Free);
+    assert_eq!(m.get(48, 21), Class::Free);
+    assert_eq!(m.get(48, 20), Class::Occupied);
+    assert_eq!(m.get(10, 40), Class::Outside);
+    assert_eq!(m.get(50, 12), Class::Outside);
+    assert_eq!(m.get(6, 6), Class::Outside);
+    assert_eq!(m.get(20, 30), Class::Occupied);
+}
+
+fn write_ipa_png(path: &Path) {
+    // Black 120x100 image, white 100x80 room at (10,10), a 56x44 dark courtyard at (40,30)
+    // and a 10x10 dark table at (15,15) inside it.
+    let mut g = image::GrayImage::new(120, 100);
+    for y in 10..90 {
+        for x in 10..110 {
+            let courtyard = (40..96).contains(&x) && (30..74).contains(&y);
+            let table = (15..25).contains(&x) && (15..25).contains(&y);
+            if !courtyard && !table {
+                g.put_pixel(x, y, image::Luma([255]));
+            }
+        }
+    }
+    g.save(path).unwrap();
+}
+
+#[test]
+fn ipa_recipe_on_a_synthetic_map() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = tmp.path().join("office_z_furnitures.png");
+    write_ipa_png(&p);
+    let m = ipa::classify(&gray::read_gray(&p).unwrap()).unwrap();
+    // Free: room minus courtyard minus table.
+    let free = 100 * 80 - 56 * 44 - 100;
+    // Walls: exterior pixels within 4 px of the room = 2 * (100 + 80) * 4 sides + 4 corners
+    // of 8 cells (dx, dy >= 1, dx² + dy² <= 16); the courtyard's 4-px inner band; the whole
+    // table (its 2x2 core is an enclosed blob under 1600 px).
+    let ring = 2 * (100 + 80) * 4 + 4 * 8;
+    let band = 56 * 44 - 48 * 36;
+    let occupied = ring + band + 100;
+    // Outside: the exterior beyond the ring, and the courtyard core (1728 px >= 1600).
+    assert_eq!(m.counts(), [free, occupied, 120 * 100 - free - occupied]);
+    assert_eq!(m.get(60, 50), Class::Outside);
+    assert_eq!(m.get(20, 20), Class::Occupied);
+    assert_eq!(
+        ipa::building_of("office_z_furnitures_trashbins").as_deref(),
+        Some("office_z")
+    );
+    assert_eq!(
+        ipa::building_of("freiburg_building52").as_deref(),
+        Some("Freiburg52")
+    );
+    assert_eq!(
+        ipa::building_of("Freiburg52_scan").as_deref(),
+        Some("Freiburg52")
+    );
+    assert_eq!(ipa::building_of("lab_a_scan_gt_segmentation"), None);
+}
+
+/// A data root with the fixtures, a synthetic IPA map and a GPL-named SLAM folder.
+fn mixed_root() -> tempfile::TempDir {
+    let tmp = tempfile::tempdir().unwrap();
+    copy_dir(&fixtures(), tmp.path());
+    let ipa = tmp.path().join("ipa-room-segmentation");
+    std::fs::create_dir_all(&ipa).unwrap();
+    write_ipa_png(&ipa.join("office_z.png"));
+    write_ipa_png(&ipa.join("office_z_gt_segmentation.png"));
+    copy_dir(
+        &fixtures().join("slam-maps/yujin_yujin_inno_room"),
+        &tmp.path().join("slam-maps/hbrs_brsu-c069"),
+    );
+    tmp
+}
+
+#[test]
+fn licence_filter_keeps_non_commercial_and_gpl_out_of_training() {
+    let root = mixed_root();
+    let tiny = WindowOptions {
+        min_free: 0.0,
+        ..WindowOptions::default()
+    };
+    let all = Dataset::load(
+        root.path(),
+        &LoadOptions {
+            window: tiny,
+            ..LoadOptions::everything()
+        },
+    )
+    .unwrap();
+    let per_source: BTreeMap<Source, usize> = all.iter().fold(BTreeMap::new(), |mut m, s| {
+        *m.entry(s.source).or_default() += 1;
+        m
+    });
+    assert_eq!(per_source[&Source::R2v], 3);
+    assert_eq!(per_source[&Source::Ipa], 1, "gt_segmentation is skipped");
+    assert_eq!(per_source[&Source::Slam], 2);
+    assert!(all.iter().any(|s| s.licence == Licence::Gpl3));
+    assert!(all.iter().any(|s| s.licence == Licence::NonCommercial));
+    let permissive = Dataset::load(
+        root.path(),
+        &LoadOptions {
+            window: tiny,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(permissive.iter().all(|s| s.licence.is_permissive()));
+    assert_eq!(
+        permissive.len(),
+        all.iter().filter(|s| s.licence.is_permissive()).count()
+    );
+    assert!(!Licence::Gpl3.is_permissive() && !Licence::NonCommercial.is_permissive());
+    assert!(Licence::Generated.is_permissive() && Licence::Apache2.is_permissive());
+    // Limit stops early and keeps load order.
+    let two = Dataset::load(
+        root.path(),
+        &LoadOptions {
+            limit: Some(2),
+            ..LoadOptions::everything()
+        },
+    )
+    .unwrap();
+    assert_eq!(two, all[..2].to_vec());
+    // A missing source folder is an error, not an empty set.
+    let err = Dataset::load(&root.path().join("nope"), &LoadOptions::everything());
+    assert!(matches!(err, Err(DatasetError::MissingSource { .. })));
+    let err = Dataset::load(
+        root.path(),
+        &LoadOptions {
+            sources: vec![Source::Folder],
+            ..Default::default()
+        },
+    );
+    assert!(matches!(err, Err(DatasetError::InvalidArgument(_))));
+}
+
+/// Every building lands on one side, the sides partition the set, and the loader's split
+/// filter agrees with `split_of`.
+fn check_split(root: &Path, opts: &LoadOptions) -> (usize, usize) {
+    let all = Dataset::load(
+        root,
+        &LoadOptions {
+            split: None,
+            ..opts.clone()
+        },
+    )
+    .unwrap();
+    let train = Dataset::load(
+        root,
+        &LoadOptions {
+            split: Some(Split::Train),
+            ..opts.clone()
+        },
+    )
+    .unwrap();
+    let val = Dataset::load(
+        root,
+        &LoadOptions {
+            split: Some(Split::Validation),
+            ..opts.clone()
+        },
+    )
+    .unwrap();
+    let key = |s: &MapSample| (s.source, s.building.clone());
+    let tb: BTreeSet<_> = train.iter().map(key).collect();
+    let vb: BTreeSet<_> = val.iter().map(key).collect();
+    assert!(tb.is_disjoint(&vb), "a building straddles the split");
+    assert!(train.iter().all(|s| s.split() == Split::Train));
+    assert!(val.iter().all(|s| s.split() == Split::Validation));
+    let mut ids: Vec<&str> = train.iter().chain(&val).map(|s| s.id.as_str()).collect();
+    ids.sort_unstable();
+    let mut all_ids: Vec<&str> = all.iter().map(|s| s.id.as_str()).collect();
+    all_ids.sort_unstable();
+    assert_eq!(ids, all_ids);
+    let unique: BTreeSet<&str> = all_ids.iter().copied().collect();
+    assert_eq!(unique.len(), all_ids.len(), "ids are unique");
+    (train.len(), val.len())
+}
+
+#[test]
+fn split_by_building_on_fixtures() {
+    let root = mixed_root();
+    let opts = LoadOptions {
+        window: WindowOptions {
+            min_free: 0.0,
+            min_occupied: 0.0,
+            ..WindowOptions::default()
+        },
+        ..LoadOptions::everything()
+    };
+    let (t, v) = check_split(root.path(), &opts);
+    assert!(t + v > 0);
+    assert_eq!(split_of(Source::R2v, "x"), split_of(Source::R2v, "x"));
+}
+
+#[test]
+fn folder_of_class_colour_maps() {
+    let tmp = tempfile::tempdir().unwrap();
+    // 448x224: left half free (slightly off-green), right half outside, one 2x2 wall block.
+    let mut img = image::RgbImage::from_pixel(448, 224, image::Rgb([0, 0, 250]));
+    for y in 0..224 {
+        for x in 0..224 {
+            img.put_pixel(x, y, image::Rgb([12, 240, 7]));
+        }
+    }
+    for (x, y) in [(300, 100), (301, 100), (300, 101), (301, 101)] {
+        img.put_pixel(x, y, image::Rgb([230, 20, 10]));
+    }
+    img.save(tmp.path().join("b.png")).unwrap();
+    ClassMap::filled(10, 20, Class::Free)
+        .to_rgb()
+        .save(tmp.path().join("a.png"))
+        .unwrap();
+    std::fs::write(tmp.path().join("notes.txt"), "not a map").unwrap();
+    let s = folder::load(tmp.path(), Source::Folder, Licence::Generated, None).unwrap();
+    assert_eq!(
+        s.iter().map(|s| s.id.as_str()).collect::<Vec<_>>(),
+        ["folder/a", "folder/b"]
+    );
+    // a: 10x20 fits as is, centred on outside.
+    assert_eq!(s[0].map.counts(), [200, 0, 224 * 224 - 200]);
+    // b: halved by priority pooling (the 2x2 wall becomes one cell), letterboxed to 224.
+    assert_eq!(s[1].map.counts(), [112 * 112, 1, 224 * 224 - 112 * 112 - 1]);
+    assert_eq!(s[1].map.get(150, 56 + 50), Class::Occupied);
+    std::fs::write(tmp.path().join("c.png"), "garbage").unwrap();
+    assert!(matches!(
+        folder::load(tmp.path(), Source::Folder, Licence::Generated, None),
+        Err(DatasetError::Image { .. })
+    ));
+}
+
+#[test]
+fn the_real_shared_data_loads_into_plausible_maps() {
+    let Some(root) = shared_data() else {
+        eprintln!("../shared/data not present: skipping the real-data check");
+        return;
+    };
+    let t = std::time::Instant::now();
+    let all = Dataset::load(&root, &LoadOptions::everything()).unwrap();
+    let elapsed = t.elapsed();
+    let mut table: BTreeMap<(Source, Split), (usize, BTreeSet<String>)> = BTreeMap::new();
+    for s in &all {
+        assert_eq!(
+            (s.map.width, s.map.height),
+            (MAP_SIZE, MAP_SIZE),
+            "{}",
+            s.id
+        );
+        let c = s.map.counts();
+        let free = c[0] as f64 / (MAP_SIZE * MAP_SIZE) as f64;
+        assert!((0.05..=0.95).contains(&free), "{} free {free}", s.id);
+        assert!(c[1] > 0, "{} has no walls", s.id);
+        let e = table.entry((s.source, s.split())).or_default();
+        e.0 += 1;
+        e.1.insert(s.building.clone());
+    }
+    for ((src, split), (n, b)) in &table {
+        eprintln!(
+            "{:5} {:?}: {n} samples from {} buildings",
+            src.name(),
+            split,
+            b.len()
+        );
+    }
+    eprintln!("loaded {} samples in {elapsed:?}", all.len());
+    let count = |src: Source| all.iter().filter(|s| s.source == src).count();
+    assert_eq!(count(Source::R2v), 1229);
+    assert!(count(Source::Kth) > 50 && count(Source::Ipa) > 50 && count(Source::Slam) > 50);
+    assert!(all
+        .iter()
+        .filter(|s| s.source == Source::Ipa)
+        .all(|s| s.licence == Licence::NonCommercial));
+    assert!(all
+        .iter()
+        .filter(|s| s.building == "hbrs_brsu-c069")
+        .all(|s| s.licence == Licence::Gpl3));
+    // The default (training) load never sees them.
+    let train = Dataset::load(&root, &LoadOptions::train()).unwrap();
+    assert!(train
+        .iter()
+        .all(|s| s.licence.is_permissive() && s.split() == Split::Train));
+    assert!(!train
+        .iter()
+        .any(|s| s.source == Source::Ipa || s.building == "hbrs_brsu-c069"));
+    // One side per building (the loader's split filter itself is checked on the fixtures;
+    // three more full loads would triple this test's time).
+    let mut side: BTreeMap<(Source, &str), Split> = BTreeMap::new();
+    for s in &all {
+        assert_eq!(
+            *side.entry((s.source, &s.building)).or_insert(s.split()),
+            s.split()
+        );
+    }
+    let v = all
+        .iter()
+        .filter(|s| s.split() == Split::Validation)
+        .count();
+    eprintln!(
+        "split: {} train / {v} validation samples ({:.1} % validation); training load {}",
+        all.len() - v,
+        100.0 * v as f64 / all.len() as f64,
+        train.len()
+    );
+    let r2v_val = table
+        .get(&(Source::R2v, Split::Validation))
+        .map_or(0, |e| e.1.len());
+    let r2v_all: usize = [Split::Train, Split::Validation]
+        .iter()
+        .filter_map(|s| table.get(&(Source::R2v, *s)))
+        .map(|e| e.1.len())
+        .sum();
+    let r2v_frac = r2v_val as f64 / r2v_all as f64;
+    assert!(
+        (0.15..0.25).contains(&r2v_frac),
+        "R2V validation buildings {r2v_frac}"
+    );
+}
