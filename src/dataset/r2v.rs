@@ -8,14 +8,15 @@
 //! image border = outside; the rest = free.
 //!
 //! Outer-wall "leaks" (a room seed - the centre of a room-category rectangle, which the format
-//! guarantees lies inside its room - landing in outside; the manifest flags 40 plans): on this
-//! data they are almost never gaps in a wall (the 3 px stamp already seals the thin gaps of the
-//! README's rasterisation) but balconies and porches drawn with only two or three walls, or
-//! with none. We flood-fill *free* from each leaking seed, restricted to pixels enclosed on at
+//! guarantees lies inside its room - landing in outside): the manifest flags 40 plans, but with
+//! this rasterisation only 17 have a seed outside (15 flagged + 2 not; the 3 px stamp seals the
+//! thin gaps), and those are almost never gaps in a wall but balconies and porches drawn with
+//! only two or three walls, or with none. We flood-fill *free* from each leaking seed, restricted to pixels enclosed on at
 //! least three of the four axis directions (a ray hits a wall before the map edge). That fills
 //! a three-sided pocket or a room behind a gap, up to the line of its shortest side wall, and
-//! can never spread into the open exterior; a seed floating in open space stays outside,
-//! because nothing in the plan says where that balcony ends. A morphological closing was
+//! stops where the exterior opens up (at most two rays hit); a seed floating in open space
+//! stays outside, because nothing in the plan says where that balcony ends. On the shared
+//! data this resolves 10 of the 17 plans; 7 keep a wall-less balcony label outside. A morphological closing was
 //! tried first and rejected: it sealed 1 of the 17 leaking plans even at radius 8, because
 //! the openings are whole missing sides, not gaps.
 
