@@ -3,6 +3,7 @@
 //! Data path of one request, one module per arrow: bytes -> [`mapio`] (decoding, validation,
 //! masks) -> [`engine`] (queue, batching) -> [`model`] (the MAE forward) -> labels / composite /
 //! variance -> [`planning`] (optional) -> encoded response ([`server`]).
+pub mod dataset;
 pub mod engine;
 pub mod grid;
 pub mod inference;

@@ -68,10 +68,15 @@ impl ServerConfig {
         c
     }
 
-    /// The embedded default model directory.
+    /// The embedded default model directory: the trained maps model, or (in a checkout that
+    /// lacks it) the untrained placeholder, which the server flags as untrained.
     pub fn default_model_dir() -> PathBuf {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("weights")
-            .join(super::DEFAULT_MODEL)
+        let weights = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("weights");
+        let trained = weights.join(super::DEFAULT_MODEL);
+        if trained.join("model.safetensors").is_file() {
+            trained
+        } else {
+            weights.join(super::PLACEHOLDER_MODEL)
+        }
     }
 }

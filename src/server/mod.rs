@@ -35,6 +35,9 @@ use crate::predictor::{Baseline, BaselineKind, MaePredictor, MapPredictor};
 
 /// Directory name of the embedded default model under `weights/`.
 pub const DEFAULT_MODEL: &str = "mapmae-small";
+/// Random weights with the service geometry, served (and flagged untrained) when the trained
+/// default is absent.
+pub const PLACEHOLDER_MODEL: &str = "placeholder-untrained";
 
 #[derive(Debug, thiserror::Error)]
 pub enum StartError {

@@ -1,0 +1,55 @@
+//! Writes random ViT-MAE weights under the Hugging Face hub names (config.json +
+//! model.safetensors), for benchmarks, tests and the untrained placeholder.
+//! `mapmae-random-weights --size large|base|small-map|tiny-service --out DIR [--seed N] [--untrained-marker]`
+
+use anyhow::{bail, Context};
+use clap::Parser;
+use mapmae::model::{weights, MaeConfig};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+struct Args {
+    #[arg(long, default_value = "large")]
+    size: String,
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Also write an UNTRAINED marker file, so the server reports the weights as untrained.
+    #[arg(long)]
+    untrained_marker: bool,
+}
+
+fn main() -> anyhow::Result<()> {
+    let a = Args::parse();
+    let cfg = match a.size.as_str() {
+        "large" => MaeConfig::vit_large(),
+        "base" => MaeConfig::vit_base(),
+        "small-map" => MaeConfig::small_map(),
+        "tiny-service" => MaeConfig {
+            hidden_size: 32,
+            num_hidden_layers: 1,
+            num_attention_heads: 2,
+            intermediate_size: 64,
+            decoder_hidden_size: 32,
+            decoder_num_hidden_layers: 1,
+            decoder_num_attention_heads: 2,
+            decoder_intermediate_size: 64,
+            ..MaeConfig::small_map()
+        },
+        other => bail!("unknown --size {other}: large, base, small-map or tiny-service"),
+    };
+    weights::write_random_checkpoint(&a.out, &cfg, a.seed).context("writing the checkpoint")?;
+    if a.untrained_marker {
+        std::fs::write(
+            a.out.join("UNTRAINED"),
+            "random weights: predictions are not meaningful\n",
+        )?;
+    }
+    println!(
+        "wrote {} ({} parameters)",
+        a.out.display(),
+        cfg.parameter_count()
+    );
+    Ok(())
+}
