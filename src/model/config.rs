@@ -137,7 +137,10 @@ impl MaeConfig {
             ("num_attention_heads", self.num_attention_heads),
             ("intermediate_size", self.intermediate_size),
             ("decoder_hidden_size", self.decoder_hidden_size),
-            ("decoder_num_attention_heads", self.decoder_num_attention_heads),
+            (
+                "decoder_num_attention_heads",
+                self.decoder_num_attention_heads,
+            ),
             ("decoder_intermediate_size", self.decoder_intermediate_size),
             ("patch_size", self.patch_size),
             ("image_size", self.image_size),

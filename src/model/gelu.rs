@@ -7,8 +7,9 @@
 use candle_core::{CpuStorage, CustomOp1, Layout, Shape, Tensor};
 use rayon::prelude::*;
 
+/// exp(x) for x <= 0 to ~1e-7 relative error, branch-free so loops over it vectorise.
 #[inline(always)]
-fn exp_neg(x: f32) -> f32 {
+pub(crate) fn exp_neg(x: f32) -> f32 {
     // exp(x) for x <= 0: x = n ln2 + r, |r| <= ln2/2, e^r by a degree-6 polynomial.
     let x = x.max(-87.0);
     let n = (x * std::f32::consts::LOG2_E).round();
@@ -16,7 +17,8 @@ fn exp_neg(x: f32) -> f32 {
     let p = 1.0
         + r * (1.0
             + r * (0.5
-                + r * (0.166_666_67 + r * (0.041_666_668 + r * (0.008_333_334 + r * 0.001_388_889)))));
+                + r * (0.166_666_67
+                    + r * (0.041_666_668 + r * (0.008_333_334 + r * 0.001_388_889)))));
     let bits = ((n as i32 + 127) as u32) << 23;
     p * f32::from_bits(bits)
 }
@@ -75,7 +77,11 @@ impl CustomOp1 for FastGelu {
         "fast-gelu-erf"
     }
 
-    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn cpu_fwd(
+        &self,
+        storage: &CpuStorage,
+        layout: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
         let src = match storage {
             CpuStorage::F32(v) => v,
             _ => candle_core::bail!("fast-gelu-erf supports f32 only"),

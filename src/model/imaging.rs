@@ -29,7 +29,9 @@ pub fn images_to_tensor(imgs: &[&RgbImage], device: &Device) -> Result<Tensor> {
     let mut data = Vec::with_capacity(imgs.len() * 3 * w * h);
     for img in imgs {
         if img.width() as usize != w || img.height() as usize != h {
-            return Err(ModelError::Invalid("images in a batch must share one size".into()));
+            return Err(ModelError::Invalid(
+                "images in a batch must share one size".into(),
+            ));
         }
         data.extend(normalise(img));
     }
@@ -40,7 +42,9 @@ pub fn images_to_tensor(imgs: &[&RgbImage], device: &Device) -> Result<Tensor> {
 pub fn patchify(x: &Tensor, p: usize) -> Result<Tensor> {
     let (b, c, h, w) = x.dims4()?;
     if h % p != 0 || w % p != 0 {
-        return Err(ModelError::Invalid(format!("image {h}x{w} is not a multiple of patch {p}")));
+        return Err(ModelError::Invalid(format!(
+            "image {h}x{w} is not a multiple of patch {p}"
+        )));
     }
     let (gh, gw) = (h / p, w / p);
     Ok(x.reshape((b, c, gh, p, gw, p))?
@@ -69,7 +73,9 @@ pub fn denormalise_unit(x: &Tensor) -> Result<Tensor> {
     let dev = x.device();
     let mean = Tensor::new(&IMAGENET_MEAN, dev)?.reshape((1, 3, 1, 1))?;
     let std = Tensor::new(&IMAGENET_STD, dev)?.reshape((1, 3, 1, 1))?;
-    Ok(x.broadcast_mul(&std)?.broadcast_add(&mean)?.clamp(0f32, 1f32)?)
+    Ok(x.broadcast_mul(&std)?
+        .broadcast_add(&mean)?
+        .clamp(0f32, 1f32)?)
 }
 
 /// Unit-range (C, H, W) values to an RGB8 image, rounding to nearest (the MAE demo truncates;

@@ -76,6 +76,15 @@ impl Linear {
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         Ok(x.matmul(&self.weight.t()?)?.broadcast_add(&self.bias)?)
     }
+
+    /// Same result; on CPU f32 in inference mode the bias is folded into the GEMM.
+    pub fn forward_mode(&self, x: &Tensor, mode: Mode) -> Result<Tensor> {
+        if mode == Mode::Inference && fast_path(x) {
+            let x = x.contiguous()?;
+            return Ok(x.apply_op3_no_bwd(&self.weight, &self.bias, &super::kernels::LinearOp)?);
+        }
+        self.forward(x)
+    }
 }
 
 fn xavier(fan_in: usize, fan_out: usize) -> Init {
@@ -104,9 +113,12 @@ impl LayerNorm {
 
     pub fn forward(&self, x: &Tensor, mode: Mode) -> Result<Tensor> {
         let y = match mode {
-            Mode::Inference => {
-                candle_nn::ops::layer_norm(&x.contiguous()?, &self.weight, &self.bias, self.eps as f32)?
-            }
+            Mode::Inference => candle_nn::ops::layer_norm(
+                &x.contiguous()?,
+                &self.weight,
+                &self.bias,
+                self.eps as f32,
+            )?,
             Mode::Training => {
                 let mean = x.mean_keepdim(D::Minus1)?;
                 let xc = x.broadcast_sub(&mean)?;
@@ -140,6 +152,13 @@ pub struct Span {
     pub len: usize,
 }
 
+/// Whether the hand-written CPU kernels apply (f32 on the CPU, weights contiguous).
+fn fast_path(x: &Tensor) -> bool {
+    x.device().is_cpu()
+        && x.dtype() == DType::F32
+        && std::env::var_os("MAPMAE_CANDLE_OPS").is_none()
+}
+
 impl Block {
     /// Loads the Hugging Face ViT layer names (`attention.attention.query`, ...).
     pub fn load(vb: &VarBuilder, width: usize, heads: usize, mlp: usize, eps: f64) -> Result<Self> {
@@ -166,22 +185,38 @@ impl Block {
     /// x: (tokens, width); `spans` partition the rows into sequences.
     pub fn forward(&self, x: &Tensor, spans: &[Span], mode: Mode) -> Result<Tensor> {
         let h = self.norm1.forward(x, mode)?;
-        let qkv = self.qkv.forward(&h)?;
-        let att = attention(&qkv, spans, self.heads, self.width / self.heads, mode)?;
-        let x = (x + self.out.forward(&att)?)?;
+        let qkv = self.qkv.forward_mode(&h, mode)?;
+        let head_dim = self.width / self.heads;
+        let att = if mode == Mode::Inference && fast_path(&qkv) {
+            qkv.contiguous()?
+                .apply_op1_no_bwd(&super::kernels::AttentionOp {
+                    spans: spans.to_vec(),
+                    heads: self.heads,
+                    head_dim,
+                })?
+        } else {
+            attention(&qkv, spans, self.heads, head_dim, mode)?
+        };
+        let x = (x + self.out.forward_mode(&att, mode)?)?;
         let h = self.norm2.forward(&x, mode)?;
-        let h = self.fc1.forward(&h)?;
+        let h = self.fc1.forward_mode(&h, mode)?;
         let h = match mode {
             Mode::Inference => gelu::gelu(&h)?,
             Mode::Training => h.gelu_erf()?,
         };
-        Ok((&x + self.fc2.forward(&h)?)?)
+        Ok((&x + self.fc2.forward_mode(&h, mode)?)?)
     }
 }
 
 /// Scaled dot-product attention per sequence. Consecutive sequences of equal length are stacked
 /// into one batched matmul; the result has the same row layout as `qkv`.
-fn attention(qkv: &Tensor, spans: &[Span], heads: usize, head_dim: usize, mode: Mode) -> Result<Tensor> {
+fn attention(
+    qkv: &Tensor,
+    spans: &[Span],
+    heads: usize,
+    head_dim: usize,
+    mode: Mode,
+) -> Result<Tensor> {
     let width = heads * head_dim;
     let scale = 1.0 / (head_dim as f64).sqrt();
     let mut outs = Vec::new();
@@ -197,9 +232,22 @@ fn attention(qkv: &Tensor, spans: &[Span], heads: usize, head_dim: usize, mode: 
         let rows = qkv.narrow(0, spans[i].offset, b * len)?;
         // (b, len, 3, heads, head_dim) -> three (b, heads, len, head_dim)
         let rows = rows.reshape((b, len, 3, heads, head_dim))?;
-        let q = (rows.narrow(2, 0, 1)?.squeeze(2)?.transpose(1, 2)?.contiguous()? * scale)?;
-        let k = rows.narrow(2, 1, 1)?.squeeze(2)?.transpose(1, 2)?.contiguous()?;
-        let v = rows.narrow(2, 2, 1)?.squeeze(2)?.transpose(1, 2)?.contiguous()?;
+        let q = (rows
+            .narrow(2, 0, 1)?
+            .squeeze(2)?
+            .transpose(1, 2)?
+            .contiguous()?
+            * scale)?;
+        let k = rows
+            .narrow(2, 1, 1)?
+            .squeeze(2)?
+            .transpose(1, 2)?
+            .contiguous()?;
+        let v = rows
+            .narrow(2, 2, 1)?
+            .squeeze(2)?
+            .transpose(1, 2)?
+            .contiguous()?;
         let scores = q.matmul(&k.t()?)?;
         let probs = match mode {
             Mode::Inference => candle_nn::ops::softmax_last_dim(&scores)?,

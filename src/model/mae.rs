@@ -74,7 +74,15 @@ impl Mae {
         let proj = emb.pp("patch_embeddings").pp("projection");
         let (c, p) = (cfg.num_channels, cfg.patch_size);
         let bound = (6.0 / (c * p * p + d) as f64).sqrt();
-        let conv_w = get(&proj, &[d, c, p, p], "weight", Init::Uniform { lo: -bound, up: bound })?;
+        let conv_w = get(
+            &proj,
+            &[d, c, p, p],
+            "weight",
+            Init::Uniform {
+                lo: -bound,
+                up: bound,
+            },
+        )?;
         let conv_b = get(&proj, &[d], "bias", Init::Const(0.0))?;
         // Conv2d with stride = kernel is one matmul over (c, i, j)-ordered patch vectors.
         let patch_embed = Linear::from_parts(conv_w.reshape((d, c * p * p))?, conv_b);
@@ -83,14 +91,23 @@ impl Mae {
 
         let enc = vb.pp("vit").pp("encoder").pp("layer");
         let encoder = (0..cfg.num_hidden_layers)
-            .map(|i| Block::load(&enc.pp(i), d, cfg.num_attention_heads, cfg.intermediate_size, eps))
+            .map(|i| {
+                Block::load(
+                    &enc.pp(i),
+                    d,
+                    cfg.num_attention_heads,
+                    cfg.intermediate_size,
+                    eps,
+                )
+            })
             .collect::<Result<Vec<_>>>()?;
         let encoder_norm = LayerNorm::load(&vb.pp("vit").pp("layernorm"), d, eps)?;
 
         let dec = vb.pp("decoder");
         let decoder_embed = Linear::load(&dec.pp("decoder_embed"), d, dd)?;
         let mask_token = get(&dec, &[1, 1, dd], "mask_token", normal_init())?.reshape((1, dd))?;
-        let decoder_pos_embed = fixed_table(&dec, "decoder_pos_embed", l1, dd, cfg.grid(), &device)?;
+        let decoder_pos_embed =
+            fixed_table(&dec, "decoder_pos_embed", l1, dd, cfg.grid(), &device)?;
         let layers = dec.pp("decoder_layers");
         let decoder = (0..cfg.decoder_num_hidden_layers)
             .map(|i| {
@@ -283,10 +300,17 @@ impl Mae {
 
     /// Hugging Face's interface: keep the `floor(L * (1 - mask_ratio))` patches with the
     /// smallest noise (ties broken by patch index, where torch's order is unspecified).
-    pub fn forward_noise(&self, pixel_values: &Tensor, noise: &[Vec<f32>], mask_ratio: f64) -> Result<NoiseOutput> {
+    pub fn forward_noise(
+        &self,
+        pixel_values: &Tensor,
+        noise: &[Vec<f32>],
+        mask_ratio: f64,
+    ) -> Result<NoiseOutput> {
         let l = self.cfg.num_patches();
         if !(0.0..=1.0).contains(&mask_ratio) {
-            return Err(ModelError::Invalid(format!("mask_ratio {mask_ratio} is not in [0, 1]")));
+            return Err(ModelError::Invalid(format!(
+                "mask_ratio {mask_ratio} is not in [0, 1]"
+            )));
         }
         let keep = (l as f64 * (1.0 - mask_ratio)).floor() as usize;
         let mut visible = Vec::new();
@@ -304,7 +328,12 @@ impl Mae {
             for (rank, &p) in shuffle.iter().enumerate() {
                 restore[p] = rank;
             }
-            masks.push(restore.iter().map(|&r| if r >= keep { 1.0 } else { 0.0 }).collect());
+            masks.push(
+                restore
+                    .iter()
+                    .map(|&r| if r >= keep { 1.0 } else { 0.0 })
+                    .collect(),
+            );
             visible.push(shuffle[..keep].to_vec());
             restores.push(restore);
         }
@@ -318,7 +347,12 @@ impl Mae {
 
     /// The MAE objective: mean squared error per masked patch, averaged over masked patches,
     /// in normalised pixel space (per-patch standardised targets when `norm_pix_loss`).
-    pub fn loss(&self, pixel_values: &Tensor, logits: &Tensor, visible: &[Vec<usize>]) -> Result<Tensor> {
+    pub fn loss(
+        &self,
+        pixel_values: &Tensor,
+        logits: &Tensor,
+        visible: &[Vec<usize>],
+    ) -> Result<Tensor> {
         let target = super::imaging::patchify(pixel_values, self.cfg.patch_size)?;
         let target = if self.cfg.norm_pix_loss {
             let mean = target.mean_keepdim(candle_core::D::Minus1)?;
@@ -344,7 +378,9 @@ impl Mae {
         }
         let masked: f32 = mask.iter().sum();
         if masked == 0.0 {
-            return Err(ModelError::Invalid("loss needs at least one masked patch".into()));
+            return Err(ModelError::Invalid(
+                "loss needs at least one masked patch".into(),
+            ));
         }
         let mask = Tensor::from_vec(mask, (visible.len(), l), &self.device)?;
         let per_patch = (logits - target)?.sqr()?.mean(candle_core::D::Minus1)?;
@@ -372,7 +408,14 @@ fn conv_patches(x: &Tensor, p: usize) -> Result<Tensor> {
 
 /// Position tables are fixed sin-cos in MAE; hub checkpoints store them (zero cls row). A
 /// VarMap builder (training from scratch) gets the table computed here.
-fn fixed_table(vb: &VarBuilder, name: &str, rows: usize, dim: usize, grid: usize, device: &Device) -> Result<Tensor> {
+fn fixed_table(
+    vb: &VarBuilder,
+    name: &str,
+    rows: usize,
+    dim: usize,
+    grid: usize,
+    device: &Device,
+) -> Result<Tensor> {
     let table = sincos_table(dim, grid);
     let init = Init::Const(0.0);
     let t = get(vb, &[1, rows, dim], name, init)?;

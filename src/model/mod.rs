@@ -5,6 +5,7 @@ pub mod config;
 pub mod error;
 pub mod gelu;
 pub mod imaging;
+pub mod kernels;
 pub mod layers;
 pub mod mae;
 pub mod weights;

@@ -43,8 +43,14 @@ pub fn tensor_shapes(cfg: &MaeConfig) -> Vec<(String, Vec<usize>)> {
     let mut v: Vec<(String, Vec<usize>)> = vec![
         ("vit.embeddings.cls_token".into(), vec![1, 1, d]),
         ("vit.embeddings.position_embeddings".into(), vec![1, l1, d]),
-        ("vit.embeddings.patch_embeddings.projection.weight".into(), vec![d, c, p, p]),
-        ("vit.embeddings.patch_embeddings.projection.bias".into(), vec![d]),
+        (
+            "vit.embeddings.patch_embeddings.projection.weight".into(),
+            vec![d, c, p, p],
+        ),
+        (
+            "vit.embeddings.patch_embeddings.projection.bias".into(),
+            vec![d],
+        ),
     ];
     let layer = |v: &mut Vec<(String, Vec<usize>)>, pre: String, w: usize, m: usize| {
         for n in ["query", "key", "value"] {
@@ -76,7 +82,10 @@ pub fn tensor_shapes(cfg: &MaeConfig) -> Vec<(String, Vec<usize>)> {
     }
     v.push(("decoder.decoder_norm.weight".into(), vec![dd]));
     v.push(("decoder.decoder_norm.bias".into(), vec![dd]));
-    v.push(("decoder.decoder_pred.weight".into(), vec![cfg.patch_dim(), dd]));
+    v.push((
+        "decoder.decoder_pred.weight".into(),
+        vec![cfg.patch_dim(), dd],
+    ));
     v.push(("decoder.decoder_pred.bias".into(), vec![cfg.patch_dim()]));
     v
 }
@@ -96,7 +105,9 @@ pub fn random_tensors(cfg: &MaeConfig, seed: u64) -> Result<HashMap<String, Tens
             sincos_table(cfg.decoder_hidden_size, cfg.grid())
         } else if name.contains("layernorm") || name.contains("decoder_norm") {
             let base = if name.ends_with("weight") { 1.0 } else { 0.0 };
-            (0..n).map(|_| base + 5.0 * normal.sample(&mut rng)).collect()
+            (0..n)
+                .map(|_| base + 5.0 * normal.sample(&mut rng))
+                .collect()
         } else {
             (0..n).map(|_| normal.sample(&mut rng)).collect()
         };
@@ -106,7 +117,11 @@ pub fn random_tensors(cfg: &MaeConfig, seed: u64) -> Result<HashMap<String, Tens
 }
 
 /// Writes `config.json` + `model.safetensors` for a checkpoint directory the server can load.
-pub fn save_checkpoint(dir: &Path, cfg: &MaeConfig, tensors: &HashMap<String, Tensor>) -> Result<()> {
+pub fn save_checkpoint(
+    dir: &Path,
+    cfg: &MaeConfig,
+    tensors: &HashMap<String, Tensor>,
+) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
         path: dir.to_path_buf(),
         source,
@@ -114,10 +129,14 @@ pub fn save_checkpoint(dir: &Path, cfg: &MaeConfig, tensors: &HashMap<String, Te
     let mut json = serde_json::to_value(cfg).map_err(|e| ModelError::Invalid(e.to_string()))?;
     if let Some(obj) = json.as_object_mut() {
         obj.insert("model_type".into(), "vit_mae".into());
-        obj.insert("architectures".into(), serde_json::json!(["ViTMAEForPreTraining"]));
+        obj.insert(
+            "architectures".into(),
+            serde_json::json!(["ViTMAEForPreTraining"]),
+        );
     }
     let cfg_path = dir.join("config.json");
-    let text = serde_json::to_string_pretty(&json).map_err(|e| ModelError::Invalid(e.to_string()))?;
+    let text =
+        serde_json::to_string_pretty(&json).map_err(|e| ModelError::Invalid(e.to_string()))?;
     std::fs::write(&cfg_path, text).map_err(|source| ModelError::Io {
         path: cfg_path,
         source,
