@@ -20,7 +20,10 @@ fn arg(args: &[String], name: &str) -> Option<String> {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
-    let runs: usize = arg(&args, "--runs").map(|s| s.parse()).transpose()?.unwrap_or(5);
+    let runs: usize = arg(&args, "--runs")
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(5);
     let batches: Vec<usize> = arg(&args, "--batches")
         .unwrap_or_else(|| "1,8".into())
         .split(',')
@@ -61,7 +64,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("|---|---|---|---|---|");
     for &visible in &[l, l / 4] {
         for &b in &batches {
-            let x = Tensor::randn(0f32, 1f32, (b, 3, cfg.image_size, cfg.image_size), &Device::Cpu)?;
+            let x = Tensor::randn(
+                0f32,
+                1f32,
+                (b, 3, cfg.image_size, cfg.image_size),
+                &Device::Cpu,
+            )?;
             // A fixed spread-out visible set (every 4th patch at 49), the same for each image.
             let step = l / visible;
             let set: Vec<usize> = (0..visible).map(|i| i * step).collect();

@@ -106,7 +106,11 @@ impl MapPredictor for MaePredictor {
                 for i in 0..hw {
                     // Unknown pixels inside a visible patch get the dataset mean, i.e. zero
                     // after normalisation: the most neutral value the model knows.
-                    let v = if item.known[i] { item.pixels[c * hw + i] } else { m };
+                    let v = if item.known[i] {
+                        item.pixels[c * hw + i]
+                    } else {
+                        m
+                    };
                     data.push((v - m) / s);
                 }
             }
@@ -344,14 +348,22 @@ mod tests {
             visible: vec![],
             known,
         };
-        let n = Baseline::new(BaselineKind::Nearest, size, 2).predict(&[input.clone()]).unwrap();
-        let f = Baseline::new(BaselineKind::UnknownAsFree, size, 2).predict(&[input]).unwrap();
+        let n = Baseline::new(BaselineKind::Nearest, size, 2)
+            .predict(&[input.clone()])
+            .unwrap();
+        let f = Baseline::new(BaselineKind::UnknownAsFree, size, 2)
+            .predict(&[input])
+            .unwrap();
         for y in 0..size {
             for x in 0..size {
                 let i = y * size + x;
                 // nearest: everything red; unknown-as-free: right half green.
                 assert_eq!([n[0][i], n[0][hw + i], n[0][2 * hw + i]], [1.0, 0.0, 0.0]);
-                let want = if x < 2 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+                let want = if x < 2 {
+                    [1.0, 0.0, 0.0]
+                } else {
+                    [0.0, 1.0, 0.0]
+                };
                 assert_eq!([f[0][i], f[0][hw + i], f[0][2 * hw + i]], want);
             }
         }

@@ -12,14 +12,24 @@ fn fixture_dir() -> PathBuf {
 
 fn load() -> (Mae, HashMap<String, Tensor>) {
     let model = Mae::load_dir(&fixture_dir(), &Device::Cpu).expect("tiny model loads");
-    let fx = candle_core::safetensors::load(fixture_dir().join("fixture.safetensors"), &Device::Cpu)
-        .expect("fixture loads");
+    let fx =
+        candle_core::safetensors::load(fixture_dir().join("fixture.safetensors"), &Device::Cpu)
+            .expect("fixture loads");
     (model, fx)
 }
 
 fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
     assert_eq!(a.dims(), b.dims(), "shapes differ");
-    (a - b).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar().unwrap()
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .max(0)
+        .unwrap()
+        .to_scalar()
+        .unwrap()
 }
 
 fn rows_i64(t: &Tensor) -> Vec<Vec<usize>> {
@@ -39,7 +49,9 @@ fn noise_rows(fx: &HashMap<String, Tensor>) -> Vec<Vec<f32>> {
 #[test]
 fn logits_mask_and_ids_restore_match_hf_at_ratio_075() {
     let (model, fx) = load();
-    let out = model.forward_noise(&fx["pixel_values"], &noise_rows(&fx), 0.75).unwrap();
+    let out = model
+        .forward_noise(&fx["pixel_values"], &noise_rows(&fx), 0.75)
+        .unwrap();
     let d = max_abs_diff(&out.logits, &fx["logits"]);
     assert!(d < 1e-5, "logits differ by {d}");
     assert_eq!(out.mask, fx["mask"].to_vec2::<f32>().unwrap());
@@ -49,7 +61,9 @@ fn logits_mask_and_ids_restore_match_hf_at_ratio_075() {
 #[test]
 fn logits_match_hf_at_ratio_0() {
     let (model, fx) = load();
-    let out = model.forward_noise(&fx["pixel_values"], &noise_rows(&fx), 0.0).unwrap();
+    let out = model
+        .forward_noise(&fx["pixel_values"], &noise_rows(&fx), 0.0)
+        .unwrap();
     let d = max_abs_diff(&out.logits, &fx["logits_ratio0"]);
     assert!(d < 1e-5, "logits differ by {d}");
     assert_eq!(out.ids_restore, rows_i64(&fx["ids_restore_ratio0"]));
@@ -64,7 +78,10 @@ fn explicit_visible_sets_match_hf() {
     let d = max_abs_diff(&logits, &fx["logits_k5"]);
     assert!(d < 1e-5, "logits differ by {d}");
     // Order of the given set must not matter.
-    let reversed: Vec<Vec<usize>> = sets.iter().map(|s| s.iter().rev().copied().collect()).collect();
+    let reversed: Vec<Vec<usize>> = sets
+        .iter()
+        .map(|s| s.iter().rev().copied().collect())
+        .collect();
     let again = model.forward(&fx["pixel_values"], &reversed).unwrap();
     assert!(max_abs_diff(&again, &logits) < 1e-6);
 }
@@ -75,7 +92,9 @@ fn a_batch_with_different_visible_counts_equals_single_hf_runs() {
     let v0 = rows_i64(&fx["visible_mixed0"].unsqueeze(0).unwrap()).remove(0);
     let v1 = rows_i64(&fx["visible_mixed1"].unsqueeze(0).unwrap()).remove(0);
     assert_ne!(v0.len(), v1.len());
-    let logits = model.forward(&fx["pixel_values"], &[v0.clone(), v1.clone()]).unwrap();
+    let logits = model
+        .forward(&fx["pixel_values"], &[v0.clone(), v1.clone()])
+        .unwrap();
     let d = max_abs_diff(&logits, &fx["logits_mixed"]);
     assert!(d < 1e-5, "batched logits differ from HF single runs by {d}");
     // And equal to our own one-at-a-time calls.
@@ -91,7 +110,9 @@ fn a_batch_with_different_visible_counts_equals_single_hf_runs() {
 #[test]
 fn empty_visible_set_sees_only_the_cls_token() {
     let (model, fx) = load();
-    let logits = model.forward(&fx["pixel_values"], &[vec![], vec![]]).unwrap();
+    let logits = model
+        .forward(&fx["pixel_values"], &[vec![], vec![]])
+        .unwrap();
     let d = max_abs_diff(&logits, &fx["logits_k0"]);
     assert!(d < 1e-5, "logits differ by {d}");
     // With nothing visible the input cannot matter.
@@ -119,7 +140,10 @@ fn latent_matches_hf_last_hidden_state_up_to_token_order() {
     let latent = model.encode(&fx["pixel_values"], &sets).unwrap();
     let hf = &fx["last_hidden_state"]; // (2, 1 + keep, 64), visible tokens in noise order
     for b in 0..2 {
-        let ours = latent.tokens.narrow(0, latent.spans[b].offset, keep + 1).unwrap();
+        let ours = latent
+            .tokens
+            .narrow(0, latent.spans[b].offset, keep + 1)
+            .unwrap();
         let theirs = hf.get(b).unwrap();
         let d = max_abs_diff(&ours.get(0).unwrap(), &theirs.get(0).unwrap());
         assert!(d < 1e-5, "cls token differs by {d}");
@@ -134,7 +158,9 @@ fn latent_matches_hf_last_hidden_state_up_to_token_order() {
 #[test]
 fn loss_matches_hf() {
     let (model, fx) = load();
-    let out = model.forward_noise(&fx["pixel_values"], &noise_rows(&fx), 0.75).unwrap();
+    let out = model
+        .forward_noise(&fx["pixel_values"], &noise_rows(&fx), 0.75)
+        .unwrap();
     let visible: Vec<Vec<usize>> = out
         .mask
         .iter()
@@ -146,7 +172,10 @@ fn loss_matches_hf() {
         .to_scalar()
         .unwrap();
     let hf: f32 = fx["loss"].to_vec1::<f32>().unwrap()[0];
-    assert!((loss - hf).abs() < 1e-5 * hf.abs().max(1.0), "loss {loss} vs HF {hf}");
+    assert!(
+        (loss - hf).abs() < 1e-5 * hf.abs().max(1.0),
+        "loss {loss} vs HF {hf}"
+    );
 }
 
 #[test]
@@ -154,7 +183,10 @@ fn bad_visible_sets_are_rejected_with_the_index() {
     let (model, fx) = load();
     let x = &fx["pixel_values"];
     match model.forward(x, &[vec![1, 16], vec![0]]) {
-        Err(ModelError::VisibleOutOfRange { index: 16, num_patches: 16 }) => {}
+        Err(ModelError::VisibleOutOfRange {
+            index: 16,
+            num_patches: 16,
+        }) => {}
         other => panic!("expected out-of-range error, got {other:?}"),
     }
     match model.forward(x, &[vec![3, 1, 3], vec![0]]) {
@@ -166,13 +198,17 @@ fn bad_visible_sets_are_rejected_with_the_index() {
         Err(ModelError::BatchMismatch { got: 2, visible: 1 })
     ));
     let wrong = Tensor::zeros((1, 3, 16, 16), DType::F32, &Device::Cpu).unwrap();
-    assert!(matches!(model.forward(&wrong, &[vec![0]]), Err(ModelError::InputShape { .. })));
+    assert!(matches!(
+        model.forward(&wrong, &[vec![0]]),
+        Err(ModelError::InputShape { .. })
+    ));
 }
 
 fn copy_checkpoint(edit: impl FnOnce(&mut HashMap<String, Tensor>)) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
-    let mut t = candle_core::safetensors::load(fixture_dir().join("model.safetensors"), &Device::Cpu)
-        .unwrap();
+    let mut t =
+        candle_core::safetensors::load(fixture_dir().join("model.safetensors"), &Device::Cpu)
+            .unwrap();
     edit(&mut t);
     let cfg = MaeConfig::from_file(&fixture_dir().join("config.json")).unwrap();
     weights::save_checkpoint(dir.path(), &cfg, &t).unwrap();
@@ -186,7 +222,10 @@ fn a_missing_tensor_is_named() {
     });
     match Mae::load_dir(dir.path(), &Device::Cpu) {
         Err(ModelError::MissingTensor { name, expected }) => {
-            assert_eq!(name, "decoder.decoder_layers.1.attention.attention.key.weight");
+            assert_eq!(
+                name,
+                "decoder.decoder_layers.1.attention.attention.key.weight"
+            );
             assert_eq!(expected, vec![32, 32]);
         }
         other => panic!("expected a missing-tensor error, got {other:?}"),
@@ -203,7 +242,11 @@ fn a_mis_shaped_tensor_names_both_shapes() {
     });
     let err = Mae::load_dir(dir.path(), &Device::Cpu).unwrap_err();
     match &err {
-        ModelError::ShapeMismatch { name, expected, actual } => {
+        ModelError::ShapeMismatch {
+            name,
+            expected,
+            actual,
+        } => {
             assert_eq!(name, "vit.encoder.layer.0.intermediate.dense.weight");
             assert_eq!(expected, &vec![128, 64]);
             assert_eq!(actual, &vec![100, 64]);
@@ -211,7 +254,10 @@ fn a_mis_shaped_tensor_names_both_shapes() {
         other => panic!("expected a shape error, got {other:?}"),
     }
     let msg = err.to_string();
-    assert!(msg.contains("[100, 64]") && msg.contains("[128, 64]"), "{msg}");
+    assert!(
+        msg.contains("[100, 64]") && msg.contains("[128, 64]"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -228,7 +274,10 @@ fn random_checkpoints_round_trip_through_the_loader() {
     let dir2 = tempfile::tempdir().unwrap();
     weights::write_random_checkpoint(dir2.path(), &cfg, 7).unwrap();
     let m2 = Mae::load_dir(dir2.path(), &Device::Cpu).unwrap();
-    assert_eq!(max_abs_diff(&m2.forward(&x, &[vec![0, 5, 9]]).unwrap(), &y), 0.0);
+    assert_eq!(
+        max_abs_diff(&m2.forward(&x, &[vec![0, 5, 9]]).unwrap(), &y),
+        0.0
+    );
 }
 
 /// Opt-in: `MAPMAE_VIT_MAE_BASE_DIR` names a local copy of `facebook/vit-mae-base`
@@ -242,15 +291,32 @@ fn real_vit_mae_base_matches_hf_expectation_when_available() {
     };
     let dir = PathBuf::from(dir);
     let model = Mae::load_dir(&dir, &Device::Cpu).unwrap();
-    let inputs = candle_core::safetensors::load(dir.join("pixel_values.safetensors"), &Device::Cpu).unwrap();
+    let inputs =
+        candle_core::safetensors::load(dir.join("pixel_values.safetensors"), &Device::Cpu).unwrap();
     let noise = inputs["noise"].to_vec2::<f32>().unwrap();
-    let out = model.forward_noise(&inputs["pixel_values"], &noise, 0.75).unwrap();
-    let got = out.logits.get(0).unwrap().narrow(0, 0, 3).unwrap().narrow(1, 0, 3).unwrap();
+    let out = model
+        .forward_noise(&inputs["pixel_values"], &noise, 0.75)
+        .unwrap();
+    let got = out
+        .logits
+        .get(0)
+        .unwrap()
+        .narrow(0, 0, 3)
+        .unwrap()
+        .narrow(1, 0, 3)
+        .unwrap();
     let expected = Tensor::new(
-        &[[-0.0548f32, -1.7023, -0.9325], [0.3721, -0.5670, -0.2233], [0.8235, -1.3878, -0.3524]],
+        &[
+            [-0.0548f32, -1.7023, -0.9325],
+            [0.3721, -0.5670, -0.2233],
+            [0.8235, -1.3878, -0.3524],
+        ],
         &Device::Cpu,
     )
     .unwrap();
     let d = max_abs_diff(&got, &expected);
-    assert!(d < 1e-4, "logits[0,:3,:3] differ from HF's expectation by {d}");
+    assert!(
+        d < 1e-4,
+        "logits[0,:3,:3] differ from HF's expectation by {d}"
+    );
 }

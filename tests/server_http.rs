@@ -28,16 +28,27 @@ async fn inpaint_json_pastes_known_pixels_back_and_reports_the_mask() {
         assert!(h.get(k).is_some(), "missing header {k}");
     }
     let v: serde_json::Value = serde_json::from_slice(&b).unwrap();
-    assert_eq!(v["mask"]["frames"][0]["visible"].as_array().unwrap().len(), 100);
+    assert_eq!(
+        v["mask"]["frames"][0]["visible"].as_array().unwrap().len(),
+        100
+    );
     let comp = decode_png(v["composite_png"].as_str().unwrap());
     assert_eq!((comp.width(), comp.height()), (224, 224));
     // Centre (visible, known) pixels are bit-identical; the masked ring is not the input.
     for (x, y) in [(40u32, 40u32), (112, 112), (150, 60), (183, 183)] {
-        assert_eq!(comp.get_pixel(x, y), map.get_pixel(x, y), "known pixel ({x},{y}) changed");
+        assert_eq!(
+            comp.get_pixel(x, y),
+            map.get_pixel(x, y),
+            "known pixel ({x},{y}) changed"
+        );
     }
     let labels = decode_png(v["labels_png"].as_str().unwrap());
     for p in labels.pixels() {
-        assert!(Class::ALL.iter().any(|c| c.rgb() == p.0), "label colour {:?} not in palette", p.0);
+        assert!(
+            Class::ALL.iter().any(|c| c.rgb() == p.0),
+            "label colour {:?} not in palette",
+            p.0
+        );
     }
     assert_eq!(v["palette"].as_array().unwrap().len(), 3);
 }
@@ -46,12 +57,24 @@ async fn inpaint_json_pastes_known_pixels_back_and_reports_the_mask() {
 async fn inpaint_takes_a_bare_png_with_query_options_for_curl() {
     let app = app().await;
     let map = floor_map().to_rgb();
-    let (s, h, b) = send(&app, post_bytes("/v1/inpaint?fov_rings=2", "image/png", png(&map))).await;
+    let (s, h, b) = send(
+        &app,
+        post_bytes("/v1/inpaint?fov_rings=2", "image/png", png(&map)),
+    )
+    .await;
     assert_eq!(s, StatusCode::OK);
     assert_eq!(h["content-type"], "image/png");
     let img = image::load_from_memory(&b).unwrap().to_rgb8();
     assert_eq!(img.get_pixel(112, 112), map.get_pixel(112, 112));
-    let (s, _, b) = send(&app, post_bytes("/v1/inpaint?mask=visible:0,1,2&output=prediction", "image/png", png(&map))).await;
+    let (s, _, b) = send(
+        &app,
+        post_bytes(
+            "/v1/inpaint?mask=visible:0,1,2&output=prediction",
+            "image/png",
+            png(&map),
+        ),
+    )
+    .await;
     assert_eq!(s, StatusCode::OK);
     assert!(image::load_from_memory(&b).is_ok());
 }
@@ -67,7 +90,10 @@ async fn uncertainty_is_reproducible_per_seed_and_zero_where_known() {
     let (_, _, b2) = send(&app, post_json("/v1/uncertainty", &body)).await;
     let v1: serde_json::Value = serde_json::from_slice(&b1).unwrap();
     let v2: serde_json::Value = serde_json::from_slice(&b2).unwrap();
-    assert_eq!(v1["variance_f32"], v2["variance_f32"], "same seed, different answer");
+    assert_eq!(
+        v1["variance_f32"], v2["variance_f32"],
+        "same seed, different answer"
+    );
     let var: Vec<f32> = serde_json::from_value(v1["variance"].clone()).unwrap();
     assert_eq!(var.len(), 224 * 224);
     assert_eq!(var[112 * 224 + 112], 0.0, "known pixel has variance");
@@ -87,7 +113,13 @@ fn grid_json(w: usize, h: usize) -> serde_json::Value {
     let mut data = vec![0i64; w * h];
     for gy in 0..h {
         for gx in 0..w {
-            data[gy * w + gx] = if gx >= w * 2 / 3 { -1 } else if gy == 5 || gx == 9 { 100 } else { 0 };
+            data[gy * w + gx] = if gx >= w * 2 / 3 {
+                -1
+            } else if gy == 5 || gx == 9 {
+                100
+            } else {
+                0
+            };
         }
     }
     json!({"header": {"frame_id": "map", "stamp": {"sec": 3, "nanosec": 4}},
@@ -108,7 +140,10 @@ async fn occupancy_grid_in_same_grid_out_with_unknown_cells_predicted() {
         let out: serde_json::Value = serde_json::from_slice(&b).unwrap();
         assert_eq!(out["info"], grid["info"], "georeferencing changed");
         assert_eq!(out["header"], grid["header"]);
-        let (a, o) = (grid["data"].as_array().unwrap(), out["data"].as_array().unwrap());
+        let (a, o) = (
+            grid["data"].as_array().unwrap(),
+            out["data"].as_array().unwrap(),
+        );
         assert_eq!(a.len(), o.len());
         for (x, y) in a.iter().zip(o) {
             let (x, y) = (x.as_i64().unwrap(), y.as_i64().unwrap());
@@ -131,8 +166,12 @@ async fn map_server_pair_comes_back_as_a_pair() {
     let (s, _, b) = send(&app, post_json("/v1/occupancy/predict", &body)).await;
     assert_eq!(s, StatusCode::OK, "{}", String::from_utf8_lossy(&b));
     let v: serde_json::Value = serde_json::from_slice(&b).unwrap();
-    assert!(v["map_server"]["yaml"].as_str().unwrap().contains("resolution"));
-    let img = mapmae::mapio::encode::base64_decode(v["map_server"]["image"].as_str().unwrap()).unwrap();
+    assert!(v["map_server"]["yaml"]
+        .as_str()
+        .unwrap()
+        .contains("resolution"));
+    let img =
+        mapmae::mapio::encode::base64_decode(v["map_server"]["image"].as_str().unwrap()).unwrap();
     assert!(img.starts_with(b"P5"));
 }
 
@@ -150,10 +189,16 @@ async fn probes_info_metrics_docs_and_openapi() {
     let (s, _, b) = send(&app, get("/metrics")).await;
     assert_eq!(s, StatusCode::OK);
     let text = String::from_utf8(b).unwrap();
-    assert!(text.contains("mapmae_queue_size"), "metrics page lacks the queue gauge:\n{text}");
+    assert!(
+        text.contains("mapmae_queue_size"),
+        "metrics page lacks the queue gauge:\n{text}"
+    );
     let (s, _, b) = send(&app, get("/docs/")).await;
     assert_eq!(s, StatusCode::OK);
-    assert!(String::from_utf8_lossy(&b).contains("swagger"), "docs page is not Swagger UI");
+    assert!(
+        String::from_utf8_lossy(&b).contains("swagger"),
+        "docs page is not Swagger UI"
+    );
     let (s, _, b) = send(&app, get("/openapi.json")).await;
     assert_eq!(s, StatusCode::OK);
     let doc: serde_json::Value = serde_json::from_slice(&b).unwrap();
@@ -168,34 +213,191 @@ async fn bad_inputs_get_the_documented_status_and_the_server_keeps_serving() {
     let app = app().await;
     let map = floor_map().to_rgb();
     let good = png(&map);
-    let cases: Vec<(&str, axum::http::Request<axum::body::Body>, StatusCode, &str)> = vec![
-        ("garbage png", post_bytes("/v1/inpaint", "image/png", b"definitely not a png".to_vec()), StatusCode::BAD_REQUEST, "malformed"),
-        ("truncated png", post_bytes("/v1/inpaint", "image/png", good[..good.len() / 2].to_vec()), StatusCode::BAD_REQUEST, "malformed"),
-        ("broken json", post_bytes("/v1/inpaint", "application/json", b"{\"image\": ".to_vec()), StatusCode::BAD_REQUEST, "malformed"),
-        ("wrong json shape", post_json("/v1/inpaint", &json!({"image": 5})), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("unknown field", post_json("/v1/inpaint", &json!({"image": b64(&good), "colour": 1})), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("no map", post_json("/v1/inpaint", &json!({})), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("two maps", post_json("/v1/inpaint", &json!({"image": b64(&good), "occupancy_grid": grid_json(10, 10)})), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("bad base64", post_json("/v1/inpaint", &json!({"image": "***"})), StatusCode::BAD_REQUEST, "malformed"),
-        ("wrong content type", post_bytes("/v1/inpaint", "text/plain", b"hi".to_vec()), StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type"),
-        ("patch out of range", post_json("/v1/inpaint", &json!({"image": b64(&good), "mask": {"mode": "visible", "patches": [3, 196]}})), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("patch repeated", post_json("/v1/inpaint", &json!({"image": b64(&good), "mask": {"mode": "visible", "patches": [3, 3]}})), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("rings out of range", post_bytes("/v1/inpaint?fov_rings=9", "image/png", good.clone()), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("bad query", post_bytes("/v1/inpaint?fov_rings=abc", "image/png", good.clone()), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("nan threshold", post_bytes("/v1/inpaint?threshold=NaN", "image/png", good.clone()), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("zero threshold", post_json("/v1/inpaint", &json!({"image": b64(&good), "threshold": 0.0})), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("huge n", post_json("/v1/uncertainty", &json!({"image": b64(&good), "n": 1000000})), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("nan sigma", post_bytes("/v1/uncertainty?sigma=NaN", "image/png", good.clone()), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("huge sigma", post_json("/v1/uncertainty", &json!({"image": b64(&good), "sigma": 1e30})), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("grid size mismatch", post_json("/v1/occupancy/predict", &{ let mut g = grid_json(20, 10); g["info"]["width"] = json!(21); g }), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("grid value out of range", post_json("/v1/occupancy/predict", &{ let mut g = grid_json(4, 4); g["data"][0] = json!(101); g }), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("image to occupancy endpoint", post_json("/v1/occupancy/predict", &json!({"image": b64(&good)})), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("patch mask on tiled map", post_json("/v1/inpaint", &json!({"image": b64(&png(&image::RgbImage::new(500, 300))), "mask": {"mode": "visible", "patches": [0]}})), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
-        ("bad palette", post_json("/v1/inpaint", &json!({"image": b64(&good), "modality": "semantic", "palette": ["#zzzzzz"]})), StatusCode::UNPROCESSABLE_ENTITY, "validation"),
+    let cases: Vec<(
+        &str,
+        axum::http::Request<axum::body::Body>,
+        StatusCode,
+        &str,
+    )> = vec![
+        (
+            "garbage png",
+            post_bytes("/v1/inpaint", "image/png", b"definitely not a png".to_vec()),
+            StatusCode::BAD_REQUEST,
+            "malformed",
+        ),
+        (
+            "truncated png",
+            post_bytes("/v1/inpaint", "image/png", good[..good.len() / 2].to_vec()),
+            StatusCode::BAD_REQUEST,
+            "malformed",
+        ),
+        (
+            "broken json",
+            post_bytes("/v1/inpaint", "application/json", b"{\"image\": ".to_vec()),
+            StatusCode::BAD_REQUEST,
+            "malformed",
+        ),
+        (
+            "wrong json shape",
+            post_json("/v1/inpaint", &json!({"image": 5})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "unknown field",
+            post_json("/v1/inpaint", &json!({"image": b64(&good), "colour": 1})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "no map",
+            post_json("/v1/inpaint", &json!({})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "two maps",
+            post_json(
+                "/v1/inpaint",
+                &json!({"image": b64(&good), "occupancy_grid": grid_json(10, 10)}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "bad base64",
+            post_json("/v1/inpaint", &json!({"image": "***"})),
+            StatusCode::BAD_REQUEST,
+            "malformed",
+        ),
+        (
+            "wrong content type",
+            post_bytes("/v1/inpaint", "text/plain", b"hi".to_vec()),
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported_media_type",
+        ),
+        (
+            "patch out of range",
+            post_json(
+                "/v1/inpaint",
+                &json!({"image": b64(&good), "mask": {"mode": "visible", "patches": [3, 196]}}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "patch repeated",
+            post_json(
+                "/v1/inpaint",
+                &json!({"image": b64(&good), "mask": {"mode": "visible", "patches": [3, 3]}}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "rings out of range",
+            post_bytes("/v1/inpaint?fov_rings=9", "image/png", good.clone()),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "bad query",
+            post_bytes("/v1/inpaint?fov_rings=abc", "image/png", good.clone()),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "nan threshold",
+            post_bytes("/v1/inpaint?threshold=NaN", "image/png", good.clone()),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "zero threshold",
+            post_json(
+                "/v1/inpaint",
+                &json!({"image": b64(&good), "threshold": 0.0}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "huge n",
+            post_json(
+                "/v1/uncertainty",
+                &json!({"image": b64(&good), "n": 1000000}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "nan sigma",
+            post_bytes("/v1/uncertainty?sigma=NaN", "image/png", good.clone()),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "huge sigma",
+            post_json(
+                "/v1/uncertainty",
+                &json!({"image": b64(&good), "sigma": 1e30}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "grid size mismatch",
+            post_json("/v1/occupancy/predict", &{
+                let mut g = grid_json(20, 10);
+                g["info"]["width"] = json!(21);
+                g
+            }),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "grid value out of range",
+            post_json("/v1/occupancy/predict", &{
+                let mut g = grid_json(4, 4);
+                g["data"][0] = json!(101);
+                g
+            }),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "image to occupancy endpoint",
+            post_json("/v1/occupancy/predict", &json!({"image": b64(&good)})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "patch mask on tiled map",
+            post_json(
+                "/v1/inpaint",
+                &json!({"image": b64(&png(&image::RgbImage::new(500, 300))), "mask": {"mode": "visible", "patches": [0]}}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
+        (
+            "bad palette",
+            post_json(
+                "/v1/inpaint",
+                &json!({"image": b64(&good), "modality": "semantic", "palette": ["#zzzzzz"]}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "validation",
+        ),
     ];
     for (name, req, status, kind) in cases {
         let (s, _, b) = send(&app, req).await;
-        assert_eq!(s, status, "{name}: {}", String::from_utf8_lossy(&b[..b.len().min(300)]));
+        assert_eq!(
+            s,
+            status,
+            "{name}: {}",
+            String::from_utf8_lossy(&b[..b.len().min(300)])
+        );
         assert_eq!(error_type(&b), kind, "{name}");
     }
     still_serving(&app).await;
@@ -213,8 +415,17 @@ async fn a_50_mb_body_and_a_decompression_bomb_are_refused() {
     cfg.max_pixels = 1000 * 1000;
     let (small_app, _) = app_with(cfg).await;
     let wide = image::RgbImage::new(2000, 1000);
-    let (s, _, b) = send(&small_app, post_bytes("/v1/inpaint", "image/png", png(&wide))).await;
-    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{}", String::from_utf8_lossy(&b));
+    let (s, _, b) = send(
+        &small_app,
+        post_bytes("/v1/inpaint", "image/png", png(&wide)),
+    )
+    .await;
+    assert_eq!(
+        s,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "{}",
+        String::from_utf8_lossy(&b)
+    );
     still_serving(&app).await;
 }
 
@@ -260,5 +471,8 @@ async fn semantic_and_binary_modalities_snap_predictions_to_their_labels() {
     assert_eq!(s, StatusCode::OK);
     let v: serde_json::Value = serde_json::from_slice(&b).unwrap();
     let labels = decode_png(v["labels_png"].as_str().unwrap());
-    assert!(labels.pixels().all(|p| p.0 == Class::Free.rgb()), "a one-colour palette must label everything with it");
+    assert!(
+        labels.pixels().all(|p| p.0 == Class::Free.rgb()),
+        "a one-colour palette must label everything with it"
+    );
 }

@@ -7,25 +7,39 @@ use common::*;
 use std::time::Duration;
 use tokio::sync::oneshot;
 
-async fn start(mut cfg: mapmae::server::ServerConfig) -> (String, oneshot::Sender<()>, tokio::task::JoinHandle<()>) {
+async fn start(
+    mut cfg: mapmae::server::ServerConfig,
+) -> (String, oneshot::Sender<()>, tokio::task::JoinHandle<()>) {
     cfg.port = 0;
     let (stop_tx, stop_rx) = oneshot::channel::<()>();
     let (addr_tx, addr_rx) = oneshot::channel();
     let handle = tokio::spawn(async move {
-        mapmae::server::serve(cfg, async move { let _ = stop_rx.await; }, move |a| {
-            let _ = addr_tx.send(a);
-        })
+        mapmae::server::serve(
+            cfg,
+            async move {
+                let _ = stop_rx.await;
+            },
+            move |a| {
+                let _ = addr_tx.send(a);
+            },
+        )
         .await
         .expect("server runs");
     });
-    let addr = tokio::time::timeout(Duration::from_secs(60), addr_rx).await.expect("bound in time").unwrap();
+    let addr = tokio::time::timeout(Duration::from_secs(60), addr_rx)
+        .await
+        .expect("bound in time")
+        .unwrap();
     (format!("http://{addr}"), stop_tx, handle)
 }
 
 fn client() -> reqwest::Client {
     // No connection reuse: every request is its own connection, so limits are tested as
     // global, not per connection.
-    reqwest::Client::builder().pool_max_idle_per_host(0).build().unwrap()
+    reqwest::Client::builder()
+        .pool_max_idle_per_host(0)
+        .build()
+        .unwrap()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -39,9 +53,19 @@ async fn excess_load_gets_429_every_admitted_request_is_answered_and_nothing_is_
     let c = client();
     let mut tasks = Vec::new();
     for i in 0..48 {
-        let (c, url, body) = (c.clone(), format!("{base}/v1/inpaint?fov_rings={}", 1 + i % 3), body.clone());
+        let (c, url, body) = (
+            c.clone(),
+            format!("{base}/v1/inpaint?fov_rings={}", 1 + i % 3),
+            body.clone(),
+        );
         tasks.push(tokio::spawn(async move {
-            let r = c.post(url).header("content-type", "image/png").body(body).send().await.unwrap();
+            let r = c
+                .post(url)
+                .header("content-type", "image/png")
+                .body(body)
+                .send()
+                .await
+                .unwrap();
             let status = r.status().as_u16();
             let retry = r.headers().get("retry-after").is_some();
             let bytes = r.bytes().await.unwrap();
@@ -54,7 +78,8 @@ async fn excess_load_gets_429_every_admitted_request_is_answered_and_nothing_is_
         match status {
             200 => {
                 ok += 1;
-                let img = image::load_from_memory(&bytes).expect("an admitted request gets its PNG");
+                let img =
+                    image::load_from_memory(&bytes).expect("an admitted request gets its PNG");
                 assert_eq!(img.width(), 224);
             }
             429 => {
@@ -66,15 +91,28 @@ async fn excess_load_gets_429_every_admitted_request_is_answered_and_nothing_is_
         }
     }
     assert_eq!(ok + busy, 48);
-    assert!(busy > 0, "no request was refused under 16x the admission limit");
+    assert!(
+        busy > 0,
+        "no request was refused under 16x the admission limit"
+    );
     assert!(ok > 0);
     // Still serving after the burst.
     let r = c.get(format!("{base}/health")).send().await.unwrap();
     assert_eq!(r.status(), 200);
-    let m = c.get(format!("{base}/metrics")).send().await.unwrap().text().await.unwrap();
+    let m = c
+        .get(format!("{base}/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
     assert!(m.contains("mapmae_requests_total"), "{m}");
     stop.send(()).unwrap();
-    tokio::time::timeout(Duration::from_secs(30), handle).await.expect("shuts down").unwrap();
+    tokio::time::timeout(Duration::from_secs(30), handle)
+        .await
+        .expect("shuts down")
+        .unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -84,9 +122,18 @@ async fn graceful_shutdown_finishes_in_flight_requests() {
     let c = client();
     let mut tasks = Vec::new();
     for _ in 0..6 {
-        let (c, url, body) = (c.clone(), format!("{base}/v1/uncertainty?fov_rings=2&n=8"), body.clone());
+        let (c, url, body) = (
+            c.clone(),
+            format!("{base}/v1/uncertainty?fov_rings=2&n=8"),
+            body.clone(),
+        );
         tasks.push(tokio::spawn(async move {
-            c.post(url).header("content-type", "image/png").body(body).send().await.map(|r| r.status().as_u16())
+            c.post(url)
+                .header("content-type", "image/png")
+                .body(body)
+                .send()
+                .await
+                .map(|r| r.status().as_u16())
         }));
     }
     tokio::time::sleep(Duration::from_millis(30)).await;
@@ -98,13 +145,18 @@ async fn graceful_shutdown_finishes_in_flight_requests() {
             assert_eq!(status, 200);
         }
     }
-    tokio::time::timeout(Duration::from_secs(30), handle).await.expect("shuts down").unwrap();
+    tokio::time::timeout(Duration::from_secs(30), handle)
+        .await
+        .expect("shuts down")
+        .unwrap();
 }
 
 #[tokio::test]
 async fn a_bad_model_directory_fails_to_start_with_a_clear_error() {
     let cfg = mapmae::server::ServerConfig::for_model("/definitely/not/here");
-    let err = mapmae::server::serve(cfg, async {}, |_| {}).await.unwrap_err();
+    let err = mapmae::server::serve(cfg, async {}, |_| {})
+        .await
+        .unwrap_err();
     assert!(err.to_string().contains("/definitely/not/here"), "{err}");
 }
 
@@ -120,7 +172,14 @@ fn openapi_yaml_is_current() {
         committed == generated,
         "openapi.yaml is out of date with the code: run `MAPMAE_UPDATE_OPENAPI=1 cargo test --release --test server_socket openapi` and commit it"
     );
-    for p in ["/v1/inpaint", "/v1/uncertainty", "/v1/occupancy/predict", "/health", "/info", "/metrics"] {
+    for p in [
+        "/v1/inpaint",
+        "/v1/uncertainty",
+        "/v1/occupancy/predict",
+        "/health",
+        "/info",
+        "/metrics",
+    ] {
         assert!(generated.contains(p), "{p} missing from the document");
     }
 }

@@ -61,7 +61,11 @@ pub fn floor_map() -> ClassMap {
     let mut m = ClassMap::filled(224, 224, Class::Outside);
     for y in 20..204 {
         for x in 20..204 {
-            let wall = y < 23 || y >= 201 || x < 23 || x >= 201 || (x >= 110 && x < 113 && !(100..130).contains(&y));
+            let wall = y < 23
+                || y >= 201
+                || x < 23
+                || x >= 201
+                || (x >= 110 && x < 113 && !(100..130).contains(&y));
             m.set(x, y, if wall { Class::Occupied } else { Class::Free });
         }
     }
@@ -76,11 +80,17 @@ pub fn b64(bytes: &[u8]) -> String {
     mapmae::mapio::encode::base64_encode(bytes)
 }
 
-pub async fn send(app: &Router, req: Request<Body>) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
+pub async fn send(
+    app: &Router,
+    req: Request<Body>,
+) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
     let resp = app.clone().oneshot(req).await.expect("infallible router");
     let status = resp.status();
     let headers = resp.headers().clone();
-    let body = axum::body::to_bytes(resp.into_body(), usize::MAX).await.unwrap().to_vec();
+    let body = axum::body::to_bytes(resp.into_body(), usize::MAX)
+        .await
+        .unwrap()
+        .to_vec();
     (status, headers, body)
 }
 
@@ -106,7 +116,10 @@ pub fn get(uri: &str) -> Request<Body> {
 pub fn error_type(body: &[u8]) -> String {
     let v: serde_json::Value = serde_json::from_slice(body)
         .unwrap_or_else(|_| panic!("error body is not JSON: {}", String::from_utf8_lossy(body)));
-    assert!(v["error"].as_str().is_some_and(|s| !s.is_empty()), "no error message: {v}");
+    assert!(
+        v["error"].as_str().is_some_and(|s| !s.is_empty()),
+        "no error message: {v}"
+    );
     v["error_type"].as_str().expect("error_type").to_string()
 }
 
