@@ -183,3 +183,13 @@ fn openapi_yaml_is_current() {
         assert!(generated.contains(p), "{p} missing from the document");
     }
 }
+
+#[tokio::test]
+async fn a_hub_id_without_the_hub_feature_says_how_to_get_the_weights() {
+    let cfg = mapmae::server::ServerConfig::for_model("facebook/vit-mae-large");
+    let err = mapmae::server::serve(cfg, async {}, |_| {})
+        .await
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("refs/pr/1") && err.contains("hub"), "{err}");
+}

@@ -4,6 +4,8 @@
 pub mod config;
 pub mod error;
 pub mod gelu;
+#[cfg(feature = "hub")]
+pub mod hub;
 pub mod imaging;
 pub mod kernels;
 pub mod layers;

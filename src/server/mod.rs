@@ -145,6 +145,33 @@ pub fn load_predictor(
     Ok((Arc::new(MaePredictor::new(mae, id)), info))
 }
 
+/// A `--model` that is neither a directory nor a baseline but looks like `owner/name` is
+/// downloaded from the Hub when the `hub` feature is on; otherwise it is passed through (and
+/// `load_predictor` explains what it accepts).
+async fn resolve_model(model: Option<&str>) -> Result<Option<String>, StartError> {
+    let Some(m) = model else { return Ok(None) };
+    let is_hub_id = !Path::new(m).exists() && m.split('/').count() == 2 && !m.starts_with('.');
+    #[cfg(feature = "hub")]
+    if is_hub_id {
+        tracing::info!(repo = m, "downloading from the Hugging Face Hub");
+        let dir = crate::model::hub::fetch(m, None)
+            .await
+            .map_err(|source| StartError::Model {
+                path: m.to_string(),
+                source,
+            })?;
+        return Ok(Some(dir.display().to_string()));
+    }
+    #[cfg(not(feature = "hub"))]
+    if is_hub_id {
+        return Err(StartError::Config(format!(
+            "`{m}` looks like a Hub id, but this build has no `hub` feature: download config.json + model.safetensors \
+             (for facebook/vit-mae-large from revision refs/pr/1) and pass the directory"
+        )));
+    }
+    Ok(Some(m.to_string()))
+}
+
 /// Builds the state around an already loaded predictor (tests pass tiny models here).
 pub fn build_state(
     config: ServerConfig,
@@ -248,7 +275,8 @@ pub async fn serve(
     on_bound: impl FnOnce(std::net::SocketAddr),
 ) -> Result<(), StartError> {
     let addr = config.addr().map_err(StartError::Config)?;
-    let (predictor, info) = load_predictor(config.model.as_deref())?;
+    let model = resolve_model(config.model.as_deref()).await?;
+    let (predictor, info) = load_predictor(model.as_deref())?;
     if info.untrained {
         tracing::warn!(model = %info.id, "serving UNTRAINED placeholder weights: predictions are not meaningful");
     }
