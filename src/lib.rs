@@ -5,6 +5,7 @@
 //! variance -> [`planning`] (optional) -> encoded response ([`server`]).
 pub mod dataset;
 pub mod engine;
+pub mod eval;
 pub mod grid;
 pub mod inference;
 pub mod mapio;
@@ -14,3 +15,4 @@ pub mod predictor;
 pub mod procgen;
 pub mod scoring;
 pub mod server;
+pub mod train;

@@ -1,0 +1,308 @@
+//! Trains a ViT-MAE on top-down maps and writes it in the Hugging Face layout the server loads.
+//!
+//! One command both starts and continues a run: when `<run-dir>/checkpoint` exists the run
+//! resumes from it exactly (same batches, same optimiser state), so a killed `nohup` job is
+//! restarted with the very command that started it. `--fresh` discards an old run instead.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use candle_core::Device;
+use clap::{Parser, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use mapmae::dataset::{Dataset, LoadOptions, Source, Split};
+use mapmae::model::MaeConfig;
+use mapmae::procgen::{self, GeneratorParams};
+use mapmae::train::{find_checkpoint, Generator, LossLog, Start, TrainConfig, TrainData, Trainer};
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Preset {
+    /// 192 wide, 6 layers, 3 heads; decoder 128, 2 layers, 4 heads (the shipped default).
+    SmallMap,
+    /// 32 px, 8 px patches: seconds per hundred steps, for smoke tests.
+    TinyTest,
+    /// facebook/vit-mae-base's shape (use `--init` to fine-tune the real weights).
+    VitBase,
+}
+
+#[derive(Debug, Parser)]
+#[command(about = "Train a map MAE (MSE on masked patches) with AdamW, warm-up and cosine decay")]
+struct Args {
+    /// Where the final `config.json` + `model.safetensors` go.
+    #[arg(long, default_value = "weights/mapmae-small")]
+    out: PathBuf,
+    /// Holds `checkpoint/`, `loss.csv` and `summary.json` of the run.
+    #[arg(long, default_value = "target/train-runs/mapmae-small")]
+    run_dir: PathBuf,
+    /// Start over even if the run directory holds a checkpoint (the old run is deleted).
+    #[arg(long)]
+    fresh: bool,
+    /// Architecture when training from scratch.
+    #[arg(long, value_enum, default_value = "small-map")]
+    preset: Preset,
+    /// Fine-tune from this checkpoint directory (config.json + model.safetensors, e.g. a local
+    /// copy of facebook/vit-mae-base) instead of starting from scratch.
+    #[arg(long)]
+    init: Option<PathBuf>,
+    #[arg(long, default_value_t = 1800)]
+    steps: u64,
+    #[arg(long, default_value_t = 16)]
+    batch_size: usize,
+    /// Peak learning rate, reached after the warm-up.
+    #[arg(long, default_value_t = 6e-4)]
+    lr: f64,
+    #[arg(long, default_value_t = 1e-5)]
+    min_lr: f64,
+    /// Warm-up steps (default: 5 % of --steps).
+    #[arg(long)]
+    warmup: Option<u64>,
+    #[arg(long, default_value_t = 0.05)]
+    weight_decay: f64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Root of the real maps (the folder with r2v-floorplans/, kth-mapex/, ...).
+    #[arg(long, default_value = "../shared/data")]
+    data_root: PathBuf,
+    /// Real sources to train on (permissive licences and the training split only, always).
+    #[arg(long, value_delimiter = ',', default_value = "r2v,kth,slam")]
+    sources: Vec<String>,
+    /// Train on generated maps only.
+    #[arg(long)]
+    no_real: bool,
+    /// Share of samples drawn from the procedural generator (the rest from real maps).
+    #[arg(long, default_value_t = 0.5)]
+    generated_fraction: f64,
+    /// Disable the random flips and quarter turns.
+    #[arg(long)]
+    no_augment: bool,
+    /// Relative weights of random 75 % masks, FoV rings (1-3) and footprint unions.
+    #[arg(long, value_delimiter = ',', default_value = "1,1,1")]
+    mask_weights: Vec<f64>,
+    /// Save a checkpoint every this many minutes (and at the end).
+    #[arg(long, default_value_t = 5.0)]
+    checkpoint_minutes: f64,
+    /// Also save every this many steps (0: only by time).
+    #[arg(long, default_value_t = 0)]
+    checkpoint_steps: u64,
+    /// Stop this session after so many minutes (checkpointed; rerun the command to continue).
+    #[arg(long)]
+    max_minutes: Option<f64>,
+    /// Print a plain log line every this many steps (for logs of non-interactive runs).
+    #[arg(long, default_value_t = 10)]
+    log_every: u64,
+}
+
+fn source_of(name: &str) -> Result<Source> {
+    Ok(match name {
+        "r2v" => Source::R2v,
+        "kth" => Source::Kth,
+        "slam" => Source::Slam,
+        "ipa" => bail!("ipa is non-commercial: it may be used for evaluation, never for training"),
+        other => bail!("unknown source `{other}` (r2v, kth, slam)"),
+    })
+}
+
+fn training_data(args: &Args, size: usize) -> Result<TrainData> {
+    let mut real = Vec::new();
+    if !args.no_real {
+        let sources = args
+            .sources
+            .iter()
+            .map(|s| source_of(s.trim()))
+            .collect::<Result<Vec<_>>>()?;
+        let opts = LoadOptions {
+            sources,
+            ..LoadOptions::train()
+        };
+        let samples = Dataset::load(&args.data_root, &opts)
+            .with_context(|| format!("loading training maps from {}", args.data_root.display()))?;
+        let mut per_source: BTreeMap<&str, usize> = BTreeMap::new();
+        for s in &samples {
+            // The loader filters already; checked again because a leak here would put
+            // validation or non-commercial maps into shipped weights.
+            if s.split() != Split::Train || !s.licence.is_permissive() {
+                bail!(
+                    "loader returned {} ({:?}, {:?}): refusing to train on it",
+                    s.id,
+                    s.split(),
+                    s.licence
+                );
+            }
+            *per_source.entry(s.source.name()).or_default() += 1;
+        }
+        eprintln!("real training maps: {} {:?}", samples.len(), per_source);
+        real = samples.into_iter().map(|s| s.map).collect();
+        if size != mapmae::grid::MAP_SIZE {
+            real = real
+                .iter()
+                .map(|m| mapmae::dataset::resample_priority(m, size, size))
+                .collect::<std::result::Result<_, _>>()?;
+        }
+    }
+    let params = GeneratorParams {
+        size,
+        ..GeneratorParams::default()
+    };
+    let generator: Option<Generator> = if args.generated_fraction > 0.0 || real.is_empty() {
+        params
+            .validate()
+            .context("procedural generator parameters for this map size")?;
+        Some(Arc::new(move |seed| {
+            procgen::generate(&params, seed).map_err(|e| e.to_string())
+        }))
+    } else {
+        None
+    };
+    Ok(TrainData::new(
+        real,
+        generator,
+        args.generated_fraction,
+        !args.no_augment,
+        size,
+    )?)
+}
+
+fn config(args: &Args) -> Result<TrainConfig> {
+    let model = match args.preset {
+        Preset::SmallMap => MaeConfig::small_map(),
+        Preset::TinyTest => MaeConfig::tiny_test(),
+        Preset::VitBase => MaeConfig::vit_base(),
+    };
+    let model = match &args.init {
+        Some(dir) => MaeConfig::from_file(&dir.join("config.json"))?,
+        None => model,
+    };
+    let mut cfg = TrainConfig::new(model, args.steps, args.seed);
+    cfg.batch_size = args.batch_size;
+    cfg.schedule.base_lr = args.lr;
+    cfg.schedule.min_lr = args.min_lr;
+    if let Some(w) = args.warmup {
+        cfg.schedule.warmup_steps = w;
+    }
+    cfg.adamw.weight_decay = args.weight_decay;
+    match args.mask_weights.as_slice() {
+        [r, f, p] => {
+            cfg.masks.random_weight = *r;
+            cfg.masks.fov_weight = *f;
+            cfg.masks.footprint_weight = *p;
+        }
+        _ => bail!("--mask-weights takes three numbers: random,fov,footprints"),
+    }
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    let device = Device::Cpu;
+    let ckpt_dir = args.run_dir.join("checkpoint");
+    if args.fresh && args.run_dir.exists() {
+        std::fs::remove_dir_all(&args.run_dir)
+            .with_context(|| format!("removing {}", args.run_dir.display()))?;
+    }
+    std::fs::create_dir_all(&args.run_dir)?;
+    let cfg = config(&args)?;
+    let data = training_data(&args, cfg.model.image_size)?;
+    let mut trainer = match find_checkpoint(&ckpt_dir) {
+        Some(_) => {
+            let t = Trainer::resume(&ckpt_dir, data, &device)?;
+            if t.config() != &cfg {
+                bail!(
+                    "{} was made with other options; rerun with the same options, or --fresh",
+                    ckpt_dir.display()
+                );
+            }
+            eprintln!(
+                "resuming at step {} ({:.0} s so far)",
+                t.steps_done(),
+                t.elapsed_secs()
+            );
+            t
+        }
+        None => {
+            let start = match &args.init {
+                Some(dir) => Start::Checkpoint(dir.clone()),
+                None => Start::Scratch,
+            };
+            Trainer::new(cfg.clone(), &start, data, &device)?
+        }
+    };
+    eprintln!(
+        "model: {} parameters; batch {}, {} steps, peak lr {:e}",
+        trainer.config().model.parameter_count(),
+        cfg.batch_size,
+        cfg.schedule.total_steps,
+        cfg.schedule.base_lr
+    );
+    let mut log = LossLog::open(&args.run_dir.join("loss.csv"), trainer.steps_done())?;
+    let bar = ProgressBar::new(cfg.schedule.total_steps);
+    bar.set_position(trainer.steps_done());
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let session = Instant::now();
+    let every = Duration::from_secs_f64(args.checkpoint_minutes.max(0.1) * 60.0);
+    let mut last_save = Instant::now();
+    let mut recent = Vec::new();
+    while !trainer.is_done() {
+        let s = trainer.step()?;
+        log.append(&s, trainer.elapsed_secs())?;
+        recent.push(s.loss);
+        bar.set_position(s.step);
+        bar.set_message(format!("loss {:.4} lr {:.2e}", s.loss, s.lr));
+        if args.log_every > 0 && s.step % args.log_every == 0 {
+            let mean = recent.iter().sum::<f32>() / recent.len() as f32;
+            recent.clear();
+            bar.suspend(|| {
+                println!(
+                    "step {} loss {:.4} (mean of last {}) lr {:.3e} elapsed {:.0} s",
+                    s.step,
+                    mean,
+                    args.log_every,
+                    s.lr,
+                    trainer.elapsed_secs()
+                )
+            });
+        }
+        let by_steps = args.checkpoint_steps > 0 && s.step % args.checkpoint_steps == 0;
+        if by_steps || last_save.elapsed() >= every {
+            trainer.save_checkpoint(&ckpt_dir)?;
+            last_save = Instant::now();
+        }
+        if args
+            .max_minutes
+            .is_some_and(|m| session.elapsed().as_secs_f64() >= m * 60.0)
+        {
+            trainer.save_checkpoint(&ckpt_dir)?;
+            bar.abandon_with_message("session time limit: checkpointed, rerun to continue");
+            return Ok(());
+        }
+    }
+    trainer.save_checkpoint(&ckpt_dir)?;
+    trainer.export(&args.out)?;
+    bar.finish_with_message("done");
+    let summary = serde_json::json!({
+        "steps": trainer.steps_done(),
+        "wall_time_secs": trainer.elapsed_secs(),
+        "config": trainer.config(),
+        "init": args.init.as_ref().map(|p| p.display().to_string()),
+        "output": args.out.display().to_string(),
+    });
+    std::fs::write(
+        args.run_dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
+    println!(
+        "wrote {} after {} steps, {:.1} min of training",
+        args.out.display(),
+        trainer.steps_done(),
+        trainer.elapsed_secs() / 60.0
+    );
+    Ok(())
+}

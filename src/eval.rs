@@ -1,0 +1,499 @@
+//! Scores any [`MapPredictor`] on held-out maps, per masking scheme, with the metrics of
+//! [`crate::scoring`]: the offline twin of what the experiment clients later do over HTTP, so
+//! the model and the baselines are graded on the very same masks.
+//!
+//! Per map and scheme: the visible patches are drawn (fixed seed, stream = map index, so every
+//! predictor sees identical masks), the pixels of hidden patches are withheld (set to the
+//! ImageNet mean, never shown), the predictor fills the map, its output is labelled by nearest
+//! class colour and the known pixels are pasted back. Then
+//! - mIoU and pixel accuracy over the hidden pixels ("masked") and over the whole map ("full"),
+//!   per map and averaged over maps (see [`LabelScores`] for the absent-class rule), plus the
+//!   masked mIoU of the confusion matrix summed over all maps ("pooled");
+//! - MSE, PSNR and SSIM of the composite RGB image (known pixels pasted into the predictor's
+//!   raw output) against the true map over the whole image, on the 0..255 scale (formulas in
+//!   [`crate::scoring`]), averaged over maps.
+
+use image::RgbImage;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::grid::{Class, ClassMap, PatchGrid};
+use crate::model::imaging::IMAGENET_MEAN;
+use crate::predictor::{MapPredictor, PredictError, PredictInput};
+use crate::scoring::{self, LabelScores, ScoringError};
+use crate::train::{FootprintWalk, MaskScheme, TrainError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Predict(#[from] PredictError),
+    #[error(transparent)]
+    Scoring(#[from] ScoringError),
+    #[error(transparent)]
+    Mask(#[from] TrainError),
+    #[error("invalid evaluation input: {0}")]
+    Invalid(String),
+}
+
+/// The schemes of the issue: FoV rings 1, 2, 3, random 75 %, footprint unions.
+pub fn default_schemes() -> Vec<MaskScheme> {
+    vec![
+        MaskScheme::FovRings { rings: 1 },
+        MaskScheme::FovRings { rings: 2 },
+        MaskScheme::FovRings { rings: 3 },
+        MaskScheme::Random { ratio: 0.75 },
+        MaskScheme::Footprints(FootprintWalk::default()),
+    ]
+}
+
+/// One map's scores under one mask.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MapScores {
+    /// Over the hidden pixels; `None` when the mask hides nothing.
+    pub masked: Option<LabelScores>,
+    pub full: LabelScores,
+    pub mse: f64,
+    pub psnr: f64,
+    pub ssim: f64,
+}
+
+/// Unit-range (3, H, W) pixels to RGB8, rounding to nearest.
+pub fn unit_to_rgb(pixels: &[f32], width: usize, height: usize) -> Result<RgbImage, EvalError> {
+    let hw = width * height;
+    if pixels.len() != 3 * hw {
+        return Err(EvalError::Invalid(format!(
+            "prediction has {} values, a {width}x{height} RGB map needs {}",
+            pixels.len(),
+            3 * hw
+        )));
+    }
+    let mut img = RgbImage::new(width as u32, height as u32);
+    for (i, p) in img.pixels_mut().enumerate() {
+        for c in 0..3 {
+            let v = pixels[c * hw + i];
+            p.0[c] = if v.is_finite() {
+                (v * 255.0).round().clamp(0.0, 255.0) as u8
+            } else {
+                0
+            };
+        }
+    }
+    Ok(img)
+}
+
+/// Scores one prediction (unit-range (3, H, W)) of `truth` where `known` pixels were shown.
+pub fn score_prediction(
+    truth: &ClassMap,
+    prediction: &[f32],
+    known: &[bool],
+) -> Result<MapScores, EvalError> {
+    let (w, h) = (truth.width, truth.height);
+    if known.len() != w * h || truth.data.len() != w * h {
+        return Err(EvalError::Invalid(format!(
+            "known mask has {} entries, truth {} labels, for a {w}x{h} map",
+            known.len(),
+            truth.data.len()
+        )));
+    }
+    let raw = unit_to_rgb(prediction, w, h)?;
+    let truth_rgb = truth.to_rgb();
+    let mut composite = raw.clone();
+    let mut labels = Vec::with_capacity(w * h);
+    for (i, p) in composite.pixels_mut().enumerate() {
+        if known[i] {
+            p.0 = truth_rgb.as_raw()[3 * i..3 * i + 3]
+                .try_into()
+                .expect("3 channels");
+            labels.push(truth.data[i]);
+        } else {
+            labels.push(Class::nearest(p.0));
+        }
+    }
+    let hidden: Vec<bool> = known.iter().map(|&k| !k).collect();
+    let masked = if hidden.iter().any(|&x| x) {
+        Some(scoring::label_scores_slices(
+            &labels,
+            &truth.data,
+            Some(&hidden),
+        )?)
+    } else {
+        None
+    };
+    let full = scoring::label_scores_slices(&labels, &truth.data, None)?;
+    let img = scoring::image_scores(&composite, &truth_rgb, None)?;
+    Ok(MapScores {
+        masked,
+        full,
+        mse: img.mse,
+        psnr: img.psnr,
+        ssim: img.ssim,
+    })
+}
+
+/// One table row: a predictor under one scheme, averaged over the maps.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SchemeRow {
+    pub predictor: String,
+    pub scheme: String,
+    pub maps: usize,
+    /// Mean share of patches hidden.
+    pub hidden_share: f64,
+    pub miou_masked: f64,
+    pub miou_masked_pooled: f64,
+    pub miou_full: f64,
+    pub acc_masked: f64,
+    pub acc_full: f64,
+    pub mse: f64,
+    pub psnr: f64,
+    pub ssim: f64,
+}
+
+/// The known pixels and visible patches of map `index` under `scheme`.
+pub fn eval_mask(
+    scheme: &MaskScheme,
+    grid: &PatchGrid,
+    seed: u64,
+    index: usize,
+) -> Result<(Vec<usize>, Vec<bool>), EvalError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(index as u64);
+    let visible = scheme.visible(grid, &mut rng)?;
+    let known = scoring::patch_region(grid, visible.iter().copied())?;
+    Ok((visible, known))
+}
+
+/// Model input for `map` with only `known` pixels shown.
+pub fn masked_input(map: &ClassMap, visible: Vec<usize>, known: Vec<bool>) -> PredictInput {
+    let hw = map.width * map.height;
+    let mut pixels = vec![0f32; 3 * hw];
+    for (i, &c) in map.data.iter().enumerate() {
+        let rgb = c.rgb();
+        for ch in 0..3 {
+            pixels[ch * hw + i] = if known[i] {
+                rgb[ch] as f32 / 255.0
+            } else {
+                IMAGENET_MEAN[ch]
+            };
+        }
+    }
+    PredictInput {
+        pixels,
+        visible,
+        known,
+    }
+}
+
+/// Scores `predictor` on `maps` under each scheme; masks come from `seed` (see the module
+/// docs), predictions are made `batch` maps at a time. `progress` is called after each batch
+/// with the number of maps done in the current scheme.
+pub fn evaluate(
+    predictor: &dyn MapPredictor,
+    maps: &[ClassMap],
+    schemes: &[MaskScheme],
+    seed: u64,
+    batch: usize,
+    mut progress: impl FnMut(&str, usize),
+) -> Result<Vec<SchemeRow>, EvalError> {
+    let size = predictor.image_size();
+    let patch = predictor.patch_size();
+    if maps.is_empty() || batch == 0 {
+        return Err(EvalError::Invalid(
+            "need at least one map and a positive batch".into(),
+        ));
+    }
+    if patch == 0 || size % patch != 0 {
+        return Err(EvalError::Invalid(format!(
+            "patch {patch} does not tile a {size} px map"
+        )));
+    }
+    if let Some((i, m)) = maps
+        .iter()
+        .enumerate()
+        .find(|(_, m)| m.width != size || m.height != size || m.data.len() != size * size)
+    {
+        return Err(EvalError::Invalid(format!(
+            "map {i} is {}x{}, the predictor takes {size}x{size}",
+            m.width, m.height
+        )));
+    }
+    let grid = PatchGrid {
+        cols: size / patch,
+        rows: size / patch,
+        patch,
+    };
+    let mut rows = Vec::new();
+    for scheme in schemes {
+        let name = scheme.name();
+        let mut scores = Vec::with_capacity(maps.len());
+        let mut hidden = 0usize;
+        for (chunk_index, chunk) in maps.chunks(batch).enumerate() {
+            let mut inputs = Vec::with_capacity(chunk.len());
+            for (j, map) in chunk.iter().enumerate() {
+                let (visible, known) = eval_mask(scheme, &grid, seed, chunk_index * batch + j)?;
+                hidden += grid.len() - visible.len();
+                inputs.push(masked_input(map, visible, known));
+            }
+            let preds = predictor.predict(&inputs)?;
+            if preds.len() != inputs.len() {
+                return Err(EvalError::Invalid(format!(
+                    "{} returned {} predictions for {} maps",
+                    predictor.id(),
+                    preds.len(),
+                    inputs.len()
+                )));
+            }
+            for ((map, input), pred) in chunk.iter().zip(&inputs).zip(&preds) {
+                scores.push(score_prediction(map, pred, &input.known)?);
+            }
+            progress(&name, scores.len());
+        }
+        rows.push(summarise(
+            predictor.id(),
+            &name,
+            &scores,
+            hidden as f64 / (grid.len() * maps.len()) as f64,
+        )?);
+    }
+    Ok(rows)
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 {
+        f64::NAN
+    } else {
+        s / n as f64
+    }
+}
+
+fn summarise(
+    predictor: &str,
+    scheme: &str,
+    scores: &[MapScores],
+    hidden_share: f64,
+) -> Result<SchemeRow, EvalError> {
+    let masked: Vec<&LabelScores> = scores.iter().filter_map(|s| s.masked.as_ref()).collect();
+    let mut pooled = [[0u64; 3]; 3];
+    for m in &masked {
+        for t in 0..3 {
+            for p in 0..3 {
+                pooled[t][p] += m.confusion[t][p];
+            }
+        }
+    }
+    let miou_masked_pooled = if masked.is_empty() {
+        f64::NAN
+    } else {
+        LabelScores::from_confusion(pooled)?.miou
+    };
+    Ok(SchemeRow {
+        predictor: predictor.to_string(),
+        scheme: scheme.to_string(),
+        maps: scores.len(),
+        hidden_share,
+        miou_masked: mean(masked.iter().map(|m| m.miou)),
+        miou_masked_pooled,
+        miou_full: mean(scores.iter().map(|s| s.full.miou)),
+        acc_masked: mean(masked.iter().map(|m| m.pixel_accuracy)),
+        acc_full: mean(scores.iter().map(|s| s.full.pixel_accuracy)),
+        // PSNR of a perfect map is infinite; the mean of PSNR is taken over finite values.
+        mse: mean(scores.iter().map(|s| s.mse)),
+        psnr: mean(scores.iter().map(|s| s.psnr).filter(|p| p.is_finite())),
+        ssim: mean(scores.iter().map(|s| s.ssim)),
+    })
+}
+
+const COLUMNS: [&str; 12] = [
+    "predictor",
+    "scheme",
+    "maps",
+    "hidden_share",
+    "miou_masked",
+    "miou_masked_pooled",
+    "miou_full",
+    "acc_masked",
+    "acc_full",
+    "mse",
+    "psnr",
+    "ssim",
+];
+
+fn cells(r: &SchemeRow) -> [String; 12] {
+    [
+        r.predictor.clone(),
+        r.scheme.clone(),
+        r.maps.to_string(),
+        format!("{:.3}", r.hidden_share),
+        format!("{:.4}", r.miou_masked),
+        format!("{:.4}", r.miou_masked_pooled),
+        format!("{:.4}", r.miou_full),
+        format!("{:.4}", r.acc_masked),
+        format!("{:.4}", r.acc_full),
+        format!("{:.1}", r.mse),
+        format!("{:.2}", r.psnr),
+        format!("{:.4}", r.ssim),
+    ]
+}
+
+/// The rows as a Markdown table, grouped by scheme so predictors sit next to each other.
+pub fn markdown_table(rows: &[SchemeRow]) -> String {
+    let mut sorted: Vec<&SchemeRow> = rows.iter().collect();
+    let order: Vec<&str> = {
+        let mut seen = Vec::new();
+        for r in rows {
+            if !seen.contains(&r.scheme.as_str()) {
+                seen.push(r.scheme.as_str());
+            }
+        }
+        seen
+    };
+    sorted.sort_by_key(|r| order.iter().position(|s| *s == r.scheme));
+    let mut out = format!("| {} |\n", COLUMNS.join(" | "));
+    out.push_str(&format!("|{}\n", "---|".repeat(COLUMNS.len())));
+    for r in sorted {
+        out.push_str(&format!("| {} |\n", cells(r).join(" | ")));
+    }
+    out
+}
+
+/// The rows as CSV with a header line (no field needs quoting: names are identifiers).
+pub fn csv(rows: &[SchemeRow]) -> String {
+    let mut out = COLUMNS.join(",");
+    out.push('\n');
+    for r in rows {
+        out.push_str(&cells(r).join(","));
+        out.push('\n');
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::predictor::{Baseline, BaselineKind};
+
+    /// Left half free, right half occupied, on a 32 px map with 8 px patches.
+    fn halves() -> ClassMap {
+        let mut m = ClassMap::filled(32, 32, Class::Free);
+        for y in 0..32 {
+            for x in 16..32 {
+                m.set(x, y, Class::Occupied);
+            }
+        }
+        m
+    }
+
+    /// Returns the truth itself: the upper bound of every metric.
+    struct Oracle(ClassMap);
+    impl MapPredictor for Oracle {
+        fn id(&self) -> &str {
+            "oracle"
+        }
+        fn image_size(&self) -> usize {
+            32
+        }
+        fn patch_size(&self) -> usize {
+            8
+        }
+        fn is_learned(&self) -> bool {
+            false
+        }
+        fn predict(&self, batch: &[PredictInput]) -> Result<Vec<Vec<f32>>, PredictError> {
+            let hw = 32 * 32;
+            Ok(batch
+                .iter()
+                .map(|_| {
+                    let mut v = vec![0f32; 3 * hw];
+                    for (i, c) in self.0.data.iter().enumerate() {
+                        for ch in 0..3 {
+                            v[ch * hw + i] = c.rgb()[ch] as f32 / 255.0;
+                        }
+                    }
+                    v
+                })
+                .collect())
+        }
+    }
+
+    #[test]
+    fn an_oracle_scores_perfectly_and_unknown_as_free_is_graded_by_hand() {
+        let maps = vec![halves(), halves()];
+        let schemes = [MaskScheme::FovRings { rings: 1 }];
+        let rows = evaluate(&Oracle(halves()), &maps, &schemes, 0, 1, |_, _| {}).unwrap();
+        let r = &rows[0];
+        assert_eq!(
+            (r.maps, r.miou_masked, r.miou_full, r.acc_full),
+            (2, 1.0, 1.0, 1.0)
+        );
+        assert_eq!((r.mse, r.ssim), (0.0, 1.0));
+        // Ring 1 of a 4x4 grid hides 12 of 16 patches.
+        assert!((r.hidden_share - 0.75).abs() < 1e-12);
+
+        // unknown-as-free: the hidden ring is all free. Hidden pixels: 768, of which the right
+        // half (384) is occupied, so masked accuracy 0.5; IoU free = 384 / 768, occupied 0.
+        let free = Baseline::new(BaselineKind::UnknownAsFree, 32, 8);
+        let r = &evaluate(&free, &maps, &schemes, 0, 2, |_, _| {}).unwrap()[0];
+        assert!((r.acc_masked - 0.5).abs() < 1e-12);
+        assert!((r.miou_masked - 0.25).abs() < 1e-12, "{}", r.miou_masked);
+        // Whole map: 1024 px, 640 correct (512 free + 128 known occupied).
+        assert!((r.acc_full - 640.0 / 1024.0).abs() < 1e-12);
+        assert!(r.mse > 0.0 && r.ssim < 1.0);
+    }
+
+    #[test]
+    fn masks_are_identical_for_every_predictor_and_hide_the_pixels() {
+        let grid = PatchGrid {
+            cols: 4,
+            rows: 4,
+            patch: 8,
+        };
+        let s = MaskScheme::Random { ratio: 0.75 };
+        let a = eval_mask(&s, &grid, 11, 3).unwrap();
+        assert_eq!(a, eval_mask(&s, &grid, 11, 3).unwrap());
+        assert_ne!(a.0, eval_mask(&s, &grid, 11, 4).unwrap().0);
+        assert_eq!(a.0.len(), 4);
+        assert_eq!(a.1.iter().filter(|&&k| k).count(), 4 * 64);
+        let input = masked_input(&halves(), a.0.clone(), a.1.clone());
+        for (i, &k) in a.1.iter().enumerate() {
+            if !k {
+                assert_eq!(input.pixels[i], IMAGENET_MEAN[0], "hidden pixel {i} leaks");
+            }
+        }
+    }
+
+    #[test]
+    fn tables_and_bad_inputs() {
+        let maps = vec![halves()];
+        let rows = evaluate(
+            &Oracle(halves()),
+            &maps,
+            &default_schemes()[..1],
+            0,
+            4,
+            |_, _| {},
+        )
+        .unwrap();
+        let md = markdown_table(&rows);
+        assert!(md.starts_with("| predictor | scheme |"));
+        assert!(md.contains("| oracle | fov_rings_1 | 1 |"));
+        let text = csv(&rows);
+        assert_eq!(text.lines().count(), 2);
+        assert!(text
+            .lines()
+            .nth(1)
+            .unwrap()
+            .starts_with("oracle,fov_rings_1,1,"));
+        let wrong = vec![ClassMap::filled(16, 16, Class::Free)];
+        assert!(evaluate(
+            &Oracle(halves()),
+            &wrong,
+            &default_schemes(),
+            0,
+            4,
+            |_, _| {}
+        )
+        .is_err());
+        assert!(score_prediction(&halves(), &[0.0; 5], &vec![true; 1024]).is_err());
+    }
+}
