@@ -477,7 +477,9 @@ async fn run_agent(id: usize, sh: Arc<Shared>) -> AgentResult {
             Endpoint::Inpaint => Call::Json,
             Endpoint::InpaintPng => Call::Png,
             Endpoint::Uncertainty => Call::Uncertainty,
-            Endpoint::Mixed if (seq + 1) % cfg.uncertainty_every == 0 => Call::Uncertainty,
+            Endpoint::Mixed if seq.wrapping_add(1).is_multiple_of(cfg.uncertainty_every) => {
+                Call::Uncertainty
+            }
             Endpoint::Mixed => Call::Json,
         };
         let marker = Marker {
