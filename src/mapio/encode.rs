@@ -4,13 +4,18 @@ use std::io::Cursor;
 
 use base64::engine::general_purpose::STANDARD;
 use base64::Engine;
-use image::{GrayImage, ImageFormat, Rgb, RgbImage};
+use image::{GrayImage, Rgb, RgbImage};
 
 use super::error::{MapIoError, Result};
 
-fn png_of(img: &image::DynamicImage) -> Result<Vec<u8>> {
+/// Fast deflate with the Sub filter: maps are large flat regions, so this compresses nearly as
+/// well as the default level at a fraction of the CPU time, which matters on the request path.
+fn png_raw(data: &[u8], width: u32, height: u32, color: image::ExtendedColorType) -> Result<Vec<u8>> {
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    use image::ImageEncoder;
     let mut buf = Vec::new();
-    img.write_to(&mut Cursor::new(&mut buf), ImageFormat::Png)
+    PngEncoder::new_with_quality(Cursor::new(&mut buf), CompressionType::Fast, FilterType::Sub)
+        .write_image(data, width, height, color)
         .map_err(|e| MapIoError::Encode {
             format: "PNG",
             detail: e.to_string(),
@@ -19,11 +24,11 @@ fn png_of(img: &image::DynamicImage) -> Result<Vec<u8>> {
 }
 
 pub fn encode_png_rgb(img: &RgbImage) -> Result<Vec<u8>> {
-    png_of(&image::DynamicImage::ImageRgb8(img.clone()))
+    png_raw(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)
 }
 
 pub fn encode_png_gray(img: &GrayImage) -> Result<Vec<u8>> {
-    png_of(&image::DynamicImage::ImageLuma8(img.clone()))
+    png_raw(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::L8)
 }
 
 /// Anchor colours of the heatmap ramp, dark violet to yellow. Chosen by hand so that luminance
