@@ -5,32 +5,13 @@ mod common;
 
 use common::*;
 use std::time::Duration;
-use tokio::sync::oneshot;
 
-async fn start(
-    mut cfg: mapmae::server::ServerConfig,
-) -> (String, oneshot::Sender<()>, tokio::task::JoinHandle<()>) {
+async fn start(mut cfg: mapmae::server::ServerConfig) -> mapmae::server::Spawned {
     cfg.port = 0;
-    let (stop_tx, stop_rx) = oneshot::channel::<()>();
-    let (addr_tx, addr_rx) = oneshot::channel();
-    let handle = tokio::spawn(async move {
-        mapmae::server::serve(
-            cfg,
-            async move {
-                let _ = stop_rx.await;
-            },
-            move |a| {
-                let _ = addr_tx.send(a);
-            },
-        )
-        .await
-        .expect("server runs");
-    });
-    let addr = tokio::time::timeout(Duration::from_secs(60), addr_rx)
+    tokio::time::timeout(Duration::from_secs(60), mapmae::server::spawn(cfg))
         .await
         .expect("bound in time")
-        .unwrap();
-    (format!("http://{addr}"), stop_tx, handle)
+        .expect("server starts")
 }
 
 fn client() -> reqwest::Client {
@@ -48,7 +29,8 @@ async fn excess_load_gets_429_every_admitted_request_is_answered_and_nothing_is_
     cfg.max_concurrent = 3;
     cfg.queue_depth = 2;
     cfg.max_batch = 2;
-    let (base, stop, handle) = start(cfg).await;
+    let server = start(cfg).await;
+    let base = server.url();
     let body = png(&floor_map().to_rgb());
     let c = client();
     let mut tasks = Vec::new();
@@ -108,8 +90,7 @@ async fn excess_load_gets_429_every_admitted_request_is_answered_and_nothing_is_
         .await
         .unwrap();
     assert!(m.contains("mapmae_requests_total"), "{m}");
-    stop.send(()).unwrap();
-    tokio::time::timeout(Duration::from_secs(30), handle)
+    tokio::time::timeout(Duration::from_secs(30), server.stop())
         .await
         .expect("shuts down")
         .unwrap();
@@ -117,7 +98,8 @@ async fn excess_load_gets_429_every_admitted_request_is_answered_and_nothing_is_
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn graceful_shutdown_finishes_in_flight_requests() {
-    let (base, stop, handle) = start(config()).await;
+    let server = start(config()).await;
+    let base = server.url();
     let body = png(&floor_map().to_rgb());
     let c = client();
     let mut tasks = Vec::new();
@@ -137,7 +119,7 @@ async fn graceful_shutdown_finishes_in_flight_requests() {
         }));
     }
     tokio::time::sleep(Duration::from_millis(30)).await;
-    stop.send(()).unwrap();
+    let stopping = tokio::spawn(server.stop());
     for t in tasks {
         // Either answered in full, or (sent after the listener closed) refused at connect;
         // never a 5xx.
@@ -145,9 +127,10 @@ async fn graceful_shutdown_finishes_in_flight_requests() {
             assert_eq!(status, 200);
         }
     }
-    tokio::time::timeout(Duration::from_secs(30), handle)
+    tokio::time::timeout(Duration::from_secs(30), stopping)
         .await
         .expect("shuts down")
+        .unwrap()
         .unwrap();
 }
 

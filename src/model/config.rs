@@ -97,6 +97,22 @@ impl MaeConfig {
         }
     }
 
+    /// A minute model with the service geometry (224 px maps, 16 px patches), for tests of
+    /// everything around the model and for the untrained placeholder.
+    pub fn tiny_service() -> Self {
+        MaeConfig {
+            hidden_size: 32,
+            num_hidden_layers: 1,
+            num_attention_heads: 2,
+            intermediate_size: 64,
+            decoder_hidden_size: 32,
+            decoder_num_hidden_layers: 1,
+            decoder_num_attention_heads: 2,
+            decoder_intermediate_size: 64,
+            ..Self::small_map()
+        }
+    }
+
     /// A minute model for tests: 32 px images, 8 px patches.
     pub fn tiny_test() -> Self {
         MaeConfig {

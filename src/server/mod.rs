@@ -315,3 +315,60 @@ pub async fn serve(
         source,
     })
 }
+
+/// A server running on a background task, for tests and for applications that embed the
+/// service: `spawn` returns once it is bound and ready.
+pub struct Spawned {
+    pub addr: std::net::SocketAddr,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    handle: tokio::task::JoinHandle<Result<(), StartError>>,
+}
+
+impl Spawned {
+    /// `http://127.0.0.1:PORT`.
+    pub fn url(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+
+    /// Graceful shutdown (as on SIGTERM), waiting until in-flight work is done.
+    pub async fn stop(mut self) -> Result<(), StartError> {
+        if let Some(tx) = self.stop.take() {
+            let _ = tx.send(());
+        }
+        match self.handle.await {
+            Ok(r) => r,
+            Err(e) => Err(StartError::Config(format!("server task failed: {e}"))),
+        }
+    }
+}
+
+/// Starts `serve` on a tokio task and waits until the listener is bound (after warm-up).
+pub async fn spawn(config: ServerConfig) -> Result<Spawned, StartError> {
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let (addr_tx, addr_rx) = tokio::sync::oneshot::channel();
+    let handle = tokio::spawn(async move {
+        serve(
+            config,
+            async move {
+                let _ = stop_rx.await;
+            },
+            move |a| {
+                let _ = addr_tx.send(a);
+            },
+        )
+        .await
+    });
+    match addr_rx.await {
+        Ok(addr) => Ok(Spawned {
+            addr,
+            stop: Some(stop_tx),
+            handle,
+        }),
+        // The sender was dropped: serve returned before binding; report its error.
+        Err(_) => match handle.await {
+            Ok(Err(e)) => Err(e),
+            Ok(Ok(())) => Err(StartError::Config("server exited before binding".into())),
+            Err(e) => Err(StartError::Config(format!("server task failed: {e}"))),
+        },
+    }
+}

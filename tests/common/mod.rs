@@ -15,17 +15,7 @@ use tower::ServiceExt;
 
 /// A minute model with the service's geometry (224 px maps, 16 px patches).
 pub fn tiny_config() -> MaeConfig {
-    MaeConfig {
-        hidden_size: 32,
-        num_hidden_layers: 1,
-        num_attention_heads: 2,
-        intermediate_size: 64,
-        decoder_hidden_size: 32,
-        decoder_num_hidden_layers: 1,
-        decoder_num_attention_heads: 2,
-        decoder_intermediate_size: 64,
-        ..MaeConfig::small_map()
-    }
+    MaeConfig::tiny_service()
 }
 
 /// Directory of the tiny random checkpoint, written once per test binary.

@@ -26,17 +26,7 @@ fn main() -> anyhow::Result<()> {
         "large" => MaeConfig::vit_large(),
         "base" => MaeConfig::vit_base(),
         "small-map" => MaeConfig::small_map(),
-        "tiny-service" => MaeConfig {
-            hidden_size: 32,
-            num_hidden_layers: 1,
-            num_attention_heads: 2,
-            intermediate_size: 64,
-            decoder_hidden_size: 32,
-            decoder_num_hidden_layers: 1,
-            decoder_num_attention_heads: 2,
-            decoder_intermediate_size: 64,
-            ..MaeConfig::small_map()
-        },
+        "tiny-service" => MaeConfig::tiny_service(),
         other => bail!("unknown --size {other}: large, base, small-map or tiny-service"),
     };
     weights::write_random_checkpoint(&a.out, &cfg, a.seed).context("writing the checkpoint")?;
