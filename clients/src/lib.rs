@@ -3,5 +3,6 @@
 
 pub mod api;
 pub mod load;
+pub mod studies;
 
 pub use api::{ClientError, MapRequestBody, MapmaeClient, RetryPolicy};

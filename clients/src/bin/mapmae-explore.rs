@@ -1,0 +1,95 @@
+//! `mapmae-explore`: the multi-robot exploration study (coverage at 95 % accuracy per
+//! algorithm) against a running server.
+//!
+//! ```text
+//! cargo run --release -p mapmae-clients --bin mapmae-explore -- --maps-limit 10 --runs 2
+//! ```
+
+use std::process::ExitCode;
+
+use clap::Parser;
+use mapmae_clients::studies::cli::StudyArgs;
+use mapmae_clients::studies::explore::{self, ExploreConfig};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "mapmae-explore",
+    version,
+    about = "Multi-robot exploration study over the mapmae API"
+)]
+struct Args {
+    #[command(flatten)]
+    study: StudyArgs,
+    /// Algorithms (comma-separated): lawnmower, kmeans_u, kmeans_r, kmeans_u2.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "lawnmower,kmeans_u,kmeans_r,kmeans_u2"
+    )]
+    algorithms: Vec<String>,
+    /// Runs (start sets) per map; default maps x runs = 50 x 10, the paper's 500.
+    #[arg(long, default_value_t = 10)]
+    runs: usize,
+    #[arg(long, default_value_t = 3)]
+    robots: usize,
+    /// Sensor footprint side, pixels.
+    #[arg(long, default_value_t = 48)]
+    footprint: usize,
+    /// Most moves per robot per step.
+    #[arg(long, default_value_t = 16)]
+    max_step: usize,
+    /// Step cap per run.
+    #[arg(long, default_value_t = 200)]
+    max_steps: usize,
+    /// Accuracy the predicted map must reach.
+    #[arg(long, default_value_t = 0.95)]
+    target: f64,
+    /// Keep exploring after the target is reached (until done or the cap).
+    #[arg(long)]
+    run_to_end: bool,
+}
+
+#[tokio::main]
+async fn main() -> ExitCode {
+    let args = Args::parse();
+    let run = async {
+        let algorithms = args
+            .algorithms
+            .iter()
+            .map(|a| explore::parse_algorithm(a))
+            .collect::<Result<Vec<_>, _>>()?;
+        let client = args.study.connect().await?;
+        let maps = args.study.load_maps(Some(50))?;
+        let cfg = ExploreConfig {
+            algorithms,
+            runs: args.runs,
+            robots: args.robots,
+            footprint: args.footprint,
+            max_step: args.max_step,
+            max_steps: args.max_steps,
+            target: args.target,
+            stop_at_target: !args.run_to_end,
+            seed: args.study.seed,
+            out_dir: args.study.out_dir("results/explore"),
+            quiet: args.study.quiet,
+            ..ExploreConfig::default()
+        };
+        explore::run(&client, &maps, &cfg).await
+    };
+    match run.await {
+        Ok(r) => {
+            println!("{}", r.markdown);
+            eprintln!(
+                "{} new runs; results in {}; figures: {:?}",
+                r.ran,
+                r.csv.display(),
+                r.figures
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("mapmae-explore: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

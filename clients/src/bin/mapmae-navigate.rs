@@ -1,0 +1,81 @@
+//! `mapmae-navigate`: predictive against non-predictive navigation over `/v1/plan/navigate`.
+//!
+//! ```text
+//! cargo run --release -p mapmae-clients --bin mapmae-navigate -- --pairs 20 --nav-maps 5
+//! ```
+
+use std::process::ExitCode;
+
+use clap::Parser;
+use mapmae_clients::studies::cli::StudyArgs;
+use mapmae_clients::studies::navigate::{self, NavConfig};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "mapmae-navigate",
+    version,
+    about = "Navigation with and without prediction over the mapmae API"
+)]
+struct Args {
+    #[command(flatten)]
+    study: StudyArgs,
+    /// Maps navigated: the ones with the largest connected free region.
+    #[arg(long, default_value_t = 5)]
+    nav_maps: usize,
+    /// Start-goal pairs in all, spread over the maps.
+    #[arg(long, default_value_t = 20)]
+    pairs: usize,
+    /// Most moves per step.
+    #[arg(long, default_value_t = 32)]
+    max_step: usize,
+    #[arg(long, default_value_t = 48)]
+    footprint: usize,
+    /// Step cap per run.
+    #[arg(long, default_value_t = 150)]
+    max_steps: usize,
+    /// Shortest start-goal route accepted, pixels.
+    #[arg(long, default_value_t = 100.0)]
+    min_distance: f64,
+    /// Pairs drawn in the example figure.
+    #[arg(long, default_value_t = 2)]
+    examples: usize,
+}
+
+#[tokio::main]
+async fn main() -> ExitCode {
+    let args = Args::parse();
+    let run = async {
+        let client = args.study.connect().await?;
+        let maps = args.study.load_maps(None)?;
+        let cfg = NavConfig {
+            maps: args.nav_maps,
+            pairs: args.pairs,
+            max_step: args.max_step,
+            footprint: args.footprint,
+            max_steps: args.max_steps,
+            min_distance: args.min_distance,
+            seed: args.study.seed,
+            examples: args.examples,
+            out_dir: args.study.out_dir("results/navigate"),
+            quiet: args.study.quiet,
+        };
+        navigate::run(&client, &maps, &cfg).await
+    };
+    match run.await {
+        Ok(r) => {
+            println!("{}", r.markdown);
+            eprintln!(
+                "maps {:?}; {} new runs; results in {}; figures: {:?}",
+                r.maps,
+                r.ran,
+                r.csv.display(),
+                r.figures
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("mapmae-navigate: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

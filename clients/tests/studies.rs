@@ -1,0 +1,299 @@
+//! The three study clients end to end against a real server on 127.0.0.1:0: minimal runs (two
+//! generated maps, one run, small step caps) whose outputs must have the documented shape and
+//! sane values, and whose rerun must skip every finished run.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use std::time::Duration;
+
+use mapmae::dataset::MapSample;
+use mapmae::grid::Class;
+use mapmae::model::{weights, MaeConfig};
+use mapmae::server::ServerConfig;
+use mapmae_clients::api::MapmaeClient;
+use mapmae_clients::studies::common::{
+    cells_from_field, floats_from_field, largest_free_region, MapSource,
+};
+use mapmae_clients::studies::explore::{self, ExploreConfig, ALGORITHMS};
+use mapmae_clients::studies::fov::{self, FovConfig};
+use mapmae_clients::studies::navigate::{
+    self, route_is_free, NavConfig, NON_PREDICTIVE, PREDICTIVE,
+};
+use tokio::sync::oneshot;
+
+fn tiny_model_dir() -> PathBuf {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let cfg = MaeConfig {
+            hidden_size: 32,
+            num_hidden_layers: 1,
+            num_attention_heads: 2,
+            intermediate_size: 64,
+            decoder_hidden_size: 32,
+            decoder_num_hidden_layers: 1,
+            decoder_num_attention_heads: 2,
+            decoder_intermediate_size: 64,
+            ..MaeConfig::small_map()
+        };
+        let dir = std::env::temp_dir().join(format!("mapmae-studies-model-{}", std::process::id()));
+        weights::write_random_checkpoint(&dir, &cfg, 7).expect("write tiny model");
+        dir
+    })
+    .clone()
+}
+
+struct Server {
+    client: MapmaeClient,
+    stop: oneshot::Sender<()>,
+    handle: tokio::task::JoinHandle<()>,
+}
+
+async fn start(model: String) -> Server {
+    let mut cfg = ServerConfig::for_model(model);
+    cfg.port = 0;
+    let (stop, stop_rx) = oneshot::channel::<()>();
+    let (addr_tx, addr_rx) = oneshot::channel();
+    let handle = tokio::spawn(async move {
+        mapmae::server::serve(
+            cfg,
+            async move {
+                let _ = stop_rx.await;
+            },
+            move |a| {
+                let _ = addr_tx.send(a);
+            },
+        )
+        .await
+        .expect("server runs");
+    });
+    let addr = tokio::time::timeout(Duration::from_secs(60), addr_rx)
+        .await
+        .expect("bound in time")
+        .expect("bound");
+    let client = MapmaeClient::new(&format!("http://{addr}")).unwrap();
+    client.wait_ready(Duration::from_secs(30)).await.unwrap();
+    Server {
+        client,
+        stop,
+        handle,
+    }
+}
+
+impl Server {
+    async fn stop(self) {
+        let _ = self.stop.send(());
+        let _ = self.handle.await;
+    }
+}
+
+/// Two generated floor plans written as class-colour PNGs and read back through `--maps`.
+fn maps(dir: &Path) -> Vec<MapSample> {
+    let folder = dir.join("maps");
+    std::fs::create_dir_all(&folder).unwrap();
+    for seed in [3u64, 11] {
+        let m = mapmae::procgen::generate(&mapmae::procgen::GeneratorParams::default(), seed)
+            .expect("generate");
+        let png = mapmae::mapio::encode::encode_png_rgb(&m.to_rgb()).unwrap();
+        std::fs::write(folder.join(format!("plan{seed}.png")), png).unwrap();
+    }
+    let maps = MapSource::Folder(folder).load().expect("load maps");
+    assert_eq!(maps.len(), 2);
+    maps
+}
+
+fn csv_lines(path: &Path) -> usize {
+    std::fs::read_to_string(path).unwrap().lines().count()
+}
+
+fn assert_png(path: &Path) {
+    let img = image::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(
+        img.width() > 100 && img.height() > 100,
+        "{}",
+        path.display()
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn fov_study_scores_every_ring_and_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let maps = maps(tmp.path());
+    let server = start(tiny_model_dir().display().to_string()).await;
+    let cfg = FovConfig {
+        out_dir: tmp.path().join("fov"),
+        samples: 2,
+        quiet: true,
+        ..FovConfig::default()
+    };
+    let r = fov::run(&server.client, &maps, &cfg).await.unwrap();
+    assert_eq!((r.ran, r.rows.len()), (6, 6));
+    for row in &r.rows {
+        for v in [
+            row.miou_masked,
+            row.miou_whole,
+            row.acc_masked,
+            row.acc_whole,
+        ] {
+            assert!((0.0..=1.0).contains(&v), "{row:?}");
+        }
+        for v in [row.ssim_masked, row.ssim_whole] {
+            assert!((-1.0..=1.0).contains(&v), "{row:?}");
+        }
+        assert!(row.mse_masked >= 0.0 && row.psnr_masked > 0.0);
+        // Visible pixels are pasted back exactly: the whole image can only score better.
+        assert!(row.acc_whole >= row.acc_masked - 1e-12, "{row:?}");
+        assert!(row.mse_whole <= row.mse_masked + 1e-9, "{row:?}");
+        assert_eq!(row.masked_pixels, [52, 96, 132][row.rings - 1] * 256);
+    }
+    assert_eq!(csv_lines(&r.csv), 7);
+    assert_eq!(r.figures.len(), 3);
+    for f in &r.figures {
+        assert_png(f);
+    }
+    let md = std::fs::read_to_string(tmp.path().join("fov/fov.md")).unwrap();
+    assert!(
+        md.contains("1.40x") && md.contains("0.84 / 17.33 / 0.55"),
+        "{md}"
+    );
+    // Rerun: nothing is recomputed, the same rows come back.
+    let again = fov::run(&server.client, &maps, &cfg).await.unwrap();
+    assert_eq!(again.ran, 0);
+    assert_eq!(again.rows, r.rows);
+    assert_eq!(csv_lines(&r.csv), 7);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn explore_study_runs_every_algorithm_from_shared_starts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let maps = maps(tmp.path());
+    let server = start("nearest".into()).await;
+    let cfg = ExploreConfig {
+        runs: 1,
+        max_steps: 6,
+        out_dir: tmp.path().join("explore"),
+        quiet: true,
+        ..ExploreConfig::default()
+    };
+    let r = explore::run(&server.client, &maps, &cfg).await.unwrap();
+    assert_eq!((r.ran, r.rows.len()), (8, 8));
+    for m in &maps {
+        let rows: Vec<_> = r.rows.iter().filter(|x| x.map_id == m.id).collect();
+        assert_eq!(rows.len(), 4);
+        // Every algorithm starts from the same cells, all free and in one region.
+        assert!(rows
+            .iter()
+            .all(|x| x.starts == rows[0].starts && x.seed == rows[0].seed));
+        let starts = cells_from_field(&rows[0].starts).unwrap();
+        assert_eq!(starts.len(), 3);
+        let region = largest_free_region(&m.map);
+        assert!(starts.iter().all(|s| region
+            .binary_search_by_key(&(s.y, s.x), |c| (c.y, c.x))
+            .is_ok()));
+    }
+    let mut moved = 0;
+    for row in &r.rows {
+        let cov = floats_from_field(&row.coverage_curve).unwrap();
+        let acc = floats_from_field(&row.accuracy_curve).unwrap();
+        assert!(row.steps <= cfg.max_steps, "{row:?}");
+        assert_eq!(cov.len(), row.steps + 1, "{row:?}");
+        assert_eq!(acc.len(), row.steps + 1, "{row:?}");
+        assert!(
+            cov.iter().chain(&acc).all(|v| (0.0..=1.0).contains(v)),
+            "{row:?}"
+        );
+        // Coverage never shrinks; the prediction does not get markedly worse as more is seen.
+        assert!(cov.windows(2).all(|w| w[1] >= w[0] - 1e-4), "{row:?}");
+        assert!(row.final_accuracy >= row.initial_accuracy - 0.05, "{row:?}");
+        assert!(row.initial_coverage > 0.0 && row.initial_coverage < 1.0);
+        if let Some(c) = row.coverage_at_target {
+            assert!(
+                row.reached && c >= row.initial_coverage - 1e-9 && c <= row.final_coverage + 1e-9
+            );
+            assert!(acc.iter().any(|&a| a >= cfg.target - 1e-4));
+        } else {
+            assert!(!row.reached && acc.iter().all(|&a| a < cfg.target + 1e-4));
+        }
+        assert!(["target", "done", "cap", "stalled"].contains(&row.stop.as_str()));
+        moved += usize::from(row.final_coverage > row.initial_coverage);
+    }
+    assert!(moved >= 4, "robots hardly explored: {:?}", r.rows);
+    for a in ALGORITHMS {
+        assert!(
+            r.markdown.contains(explore::paper_name(a)),
+            "{}",
+            r.markdown
+        );
+    }
+    assert_eq!(csv_lines(&r.csv), 9);
+    for f in &r.figures {
+        assert_png(f);
+    }
+    let again = explore::run(&server.client, &maps, &cfg).await.unwrap();
+    assert_eq!(again.ran, 0);
+    assert_eq!(again.rows, r.rows);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn navigate_study_drives_both_methods_on_shared_pairs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let maps = maps(tmp.path());
+    let server = start("nearest".into()).await;
+    let cfg = NavConfig {
+        maps: 2,
+        pairs: 2,
+        max_steps: 40,
+        examples: 1,
+        out_dir: tmp.path().join("nav"),
+        quiet: true,
+        ..NavConfig::default()
+    };
+    let r = navigate::run(&server.client, &maps, &cfg).await.unwrap();
+    assert_eq!((r.ran, r.rows.len()), (4, 4));
+    let mut reached = 0;
+    for row in &r.rows {
+        let truth = &maps.iter().find(|m| m.id == row.map_id).unwrap().map;
+        let start = cells_from_field(&row.start).unwrap()[0];
+        let goal = cells_from_field(&row.goal).unwrap()[0];
+        let route = cells_from_field(&row.route).unwrap();
+        let ends = cells_from_field(&row.waypoints).unwrap();
+        assert!(row.steps > 0 && row.steps <= cfg.max_steps, "{row:?}");
+        assert_eq!(ends.len(), row.steps + 1);
+        assert_eq!(route.first(), Some(&start));
+        assert_eq!(ends.first(), Some(&start));
+        assert!(route_is_free(truth, &route), "{row:?}");
+        assert!(route.windows(2).all(|w| {
+            let (dx, dy) = (w[0].x.abs_diff(w[1].x), w[0].y.abs_diff(w[1].y));
+            dx <= 1 && dy <= 1 && dx + dy > 0
+        }));
+        assert!(row.optimal_length >= cfg.min_distance);
+        if row.reached {
+            reached += 1;
+            assert_eq!(route.last(), Some(&goal));
+            // Nobody beats the shortest route in the truth.
+            assert!(row.distance >= row.optimal_length - 1e-6, "{row:?}");
+        } else {
+            assert_ne!(ends.last(), Some(&goal));
+        }
+        assert_eq!(truth.get(goal.x, goal.y), Class::Free);
+    }
+    assert!(reached >= 2, "{:?}", r.rows);
+    // Both methods ran on the same pairs.
+    for p in r.rows.iter().filter(|x| x.method == PREDICTIVE) {
+        let n = r
+            .rows
+            .iter()
+            .find(|x| x.method == NON_PREDICTIVE && x.map_id == p.map_id && x.pair == p.pair)
+            .expect("paired run");
+        assert_eq!((&n.start, &n.goal), (&p.start, &p.goal));
+    }
+    assert_eq!(csv_lines(&r.csv), 5);
+    assert_eq!(r.figures.len(), 1);
+    assert_png(&r.figures[0]);
+    assert!(r.markdown.contains("Success"));
+    let again = navigate::run(&server.client, &maps, &cfg).await.unwrap();
+    assert_eq!(again.ran, 0);
+    assert_eq!(again.rows, r.rows);
+    server.stop().await;
+}
