@@ -9,7 +9,7 @@ use std::time::Duration;
 use mapmae::dataset::MapSample;
 use mapmae::grid::Class;
 use mapmae::model::{weights, MaeConfig};
-use mapmae::server::ServerConfig;
+use mapmae::server::{ServerConfig, Spawned};
 use mapmae_clients::api::MapmaeClient;
 use mapmae_clients::studies::common::{
     cells_from_field, floats_from_field, largest_free_region, MapSource,
@@ -19,24 +19,13 @@ use mapmae_clients::studies::fov::{self, FovConfig};
 use mapmae_clients::studies::navigate::{
     self, route_is_free, NavConfig, NON_PREDICTIVE, PREDICTIVE,
 };
-use tokio::sync::oneshot;
 
 fn tiny_model_dir() -> PathBuf {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let cfg = MaeConfig {
-            hidden_size: 32,
-            num_hidden_layers: 1,
-            num_attention_heads: 2,
-            intermediate_size: 64,
-            decoder_hidden_size: 32,
-            decoder_num_hidden_layers: 1,
-            decoder_num_attention_heads: 2,
-            decoder_intermediate_size: 64,
-            ..MaeConfig::small_map()
-        };
         let dir = std::env::temp_dir().join(format!("mapmae-studies-model-{}", std::process::id()));
-        weights::write_random_checkpoint(&dir, &cfg, 7).expect("write tiny model");
+        weights::write_random_checkpoint(&dir, &MaeConfig::tiny_service(), 7)
+            .expect("write tiny model");
         dir
     })
     .clone()
@@ -44,45 +33,21 @@ fn tiny_model_dir() -> PathBuf {
 
 struct Server {
     client: MapmaeClient,
-    stop: oneshot::Sender<()>,
-    handle: tokio::task::JoinHandle<()>,
+    spawned: Spawned,
 }
 
 async fn start(model: String) -> Server {
     let mut cfg = ServerConfig::for_model(model);
     cfg.port = 0;
-    let (stop, stop_rx) = oneshot::channel::<()>();
-    let (addr_tx, addr_rx) = oneshot::channel();
-    let handle = tokio::spawn(async move {
-        mapmae::server::serve(
-            cfg,
-            async move {
-                let _ = stop_rx.await;
-            },
-            move |a| {
-                let _ = addr_tx.send(a);
-            },
-        )
-        .await
-        .expect("server runs");
-    });
-    let addr = tokio::time::timeout(Duration::from_secs(60), addr_rx)
-        .await
-        .expect("bound in time")
-        .expect("bound");
-    let client = MapmaeClient::new(&format!("http://{addr}")).unwrap();
+    let spawned = mapmae::server::spawn(cfg).await.expect("server starts");
+    let client = MapmaeClient::new(&spawned.url()).unwrap();
     client.wait_ready(Duration::from_secs(30)).await.unwrap();
-    Server {
-        client,
-        stop,
-        handle,
-    }
+    Server { client, spawned }
 }
 
 impl Server {
     async fn stop(self) {
-        let _ = self.stop.send(());
-        let _ = self.handle.await;
+        self.spawned.stop().await.expect("clean shutdown");
     }
 }
 
