@@ -10,25 +10,44 @@ use super::error::{MapIoError, Result};
 
 /// Fast deflate with the Sub filter: maps are large flat regions, so this compresses nearly as
 /// well as the default level at a fraction of the CPU time, which matters on the request path.
-fn png_raw(data: &[u8], width: u32, height: u32, color: image::ExtendedColorType) -> Result<Vec<u8>> {
+fn png_raw(
+    data: &[u8],
+    width: u32,
+    height: u32,
+    color: image::ExtendedColorType,
+) -> Result<Vec<u8>> {
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
     use image::ImageEncoder;
     let mut buf = Vec::new();
-    PngEncoder::new_with_quality(Cursor::new(&mut buf), CompressionType::Fast, FilterType::Sub)
-        .write_image(data, width, height, color)
-        .map_err(|e| MapIoError::Encode {
-            format: "PNG",
-            detail: e.to_string(),
-        })?;
+    PngEncoder::new_with_quality(
+        Cursor::new(&mut buf),
+        CompressionType::Fast,
+        FilterType::Sub,
+    )
+    .write_image(data, width, height, color)
+    .map_err(|e| MapIoError::Encode {
+        format: "PNG",
+        detail: e.to_string(),
+    })?;
     Ok(buf)
 }
 
 pub fn encode_png_rgb(img: &RgbImage) -> Result<Vec<u8>> {
-    png_raw(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)
+    png_raw(
+        img.as_raw(),
+        img.width(),
+        img.height(),
+        image::ExtendedColorType::Rgb8,
+    )
 }
 
 pub fn encode_png_gray(img: &GrayImage) -> Result<Vec<u8>> {
-    png_raw(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::L8)
+    png_raw(
+        img.as_raw(),
+        img.width(),
+        img.height(),
+        image::ExtendedColorType::L8,
+    )
 }
 
 /// Anchor colours of the heatmap ramp, dark violet to yellow. Chosen by hand so that luminance
