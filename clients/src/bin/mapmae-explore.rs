@@ -47,6 +47,9 @@ struct Args {
     /// Keep exploring after the target is reached (until done or the cap).
     #[arg(long)]
     run_to_end: bool,
+    /// End KMeans-U/-U2 runs as soon as their centres stabilise (the server's `done`).
+    #[arg(long)]
+    stop_when_stable: bool,
 }
 
 #[tokio::main]
@@ -59,7 +62,6 @@ async fn main() -> ExitCode {
             .map(|a| explore::parse_algorithm(a))
             .collect::<Result<Vec<_>, _>>()?;
         let client = args.study.connect().await?;
-        let maps = args.study.load_maps(Some(50))?;
         let cfg = ExploreConfig {
             algorithms,
             runs: args.runs,
@@ -69,11 +71,15 @@ async fn main() -> ExitCode {
             max_steps: args.max_steps,
             target: args.target,
             stop_at_target: !args.run_to_end,
+            until_target: !args.stop_when_stable,
             seed: args.study.seed,
             out_dir: args.study.out_dir("results/explore"),
             quiet: args.study.quiet,
             ..ExploreConfig::default()
         };
+        let maps = args
+            .study
+            .load_maps_where(Some(50), |m| explore::usable(&m.map, &cfg))?;
         explore::run(&client, &maps, &cfg).await
     };
     match run.await {

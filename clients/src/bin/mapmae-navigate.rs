@@ -58,6 +58,7 @@ async fn main() -> ExitCode {
             examples: args.examples,
             out_dir: args.study.out_dir("results/navigate"),
             quiet: args.study.quiet,
+            ..NavConfig::default()
         };
         navigate::run(&client, &maps, &cfg).await
     };

@@ -19,8 +19,11 @@ pub struct StudyArgs {
     #[arg(long)]
     pub data: Option<PathBuf>,
     /// A folder of 3-class colour PNGs to use instead of the validation split.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "procgen")]
     pub maps: Option<PathBuf>,
+    /// Use this many procedurally generated floor plans instead of the validation split.
+    #[arg(long)]
+    pub procgen: Option<usize>,
     /// Use at most this many maps, spread evenly over the sorted list.
     #[arg(long)]
     pub maps_limit: Option<usize>,
@@ -48,19 +51,48 @@ impl StudyArgs {
         Ok(client)
     }
 
-    /// The maps of `--maps` or the validation split, cut to `--maps-limit` (or `default_limit`).
+    pub fn source(&self) -> MapSource {
+        match self.procgen {
+            Some(count) => MapSource::Procgen {
+                count,
+                seed: MapSource::PROCGEN_SEED.wrapping_add(self.seed),
+            },
+            None => MapSource::from_args(self.data.clone(), self.maps.clone()),
+        }
+    }
+
+    /// The maps of the source, cut to `--maps-limit` (or `default_limit`).
     pub fn load_maps(&self, default_limit: Option<usize>) -> Result<Vec<MapSample>, StudyError> {
-        let source = MapSource::from_args(self.data.clone(), self.maps.clone());
-        let all = source.load()?;
-        let total = all.len();
+        self.load_maps_where(default_limit, |_| true)
+    }
+
+    /// As [`StudyArgs::load_maps`], keeping only the maps a study can use before the limit
+    /// picks among them.
+    pub fn load_maps_where(
+        &self,
+        default_limit: Option<usize>,
+        keep: impl Fn(&MapSample) -> bool,
+    ) -> Result<Vec<MapSample>, StudyError> {
+        let source = self.source();
+        let loaded = source.load()?;
+        let total = loaded.len();
+        let all: Vec<MapSample> = loaded.into_iter().filter(|m| keep(m)).collect();
+        if all.is_empty() {
+            return Err(StudyError::invalid(format!(
+                "none of the {total} maps of the {} suits this study",
+                source.describe()
+            )));
+        }
+        let all_len = all.len();
         let maps = match self.maps_limit.or(default_limit) {
             Some(n) => spread(&all, n),
             None => all,
         };
         eprintln!(
-            "using {} of {total} maps from the {}",
+            "using {} of {total} maps from the {} ({} suit this study)",
             maps.len(),
-            source.describe()
+            source.describe(),
+            all_len
         );
         Ok(maps)
     }

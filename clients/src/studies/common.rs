@@ -28,6 +28,9 @@ pub enum MapSource {
     Validation { data_root: PathBuf },
     /// Any folder of 3-class colour PNGs (fitted into 224x224).
     Folder(PathBuf),
+    /// `count` floor plans from the procedural generator, seeds `seed..seed + count`: licence
+    /// free, and with doors, so every room is reachable.
+    Procgen { count: usize, seed: u64 },
 }
 
 impl MapSource {
@@ -42,12 +45,18 @@ impl MapSource {
         }
     }
 
+    /// Seeds of generated maps start here, far from the small seeds a trainer draws from.
+    pub const PROCGEN_SEED: u64 = 1 << 40;
+
     pub fn describe(&self) -> String {
         match self {
             MapSource::Validation { data_root } => {
                 format!("validation split of {}", data_root.display())
             }
             MapSource::Folder(d) => format!("folder {}", d.display()),
+            MapSource::Procgen { count, seed } => {
+                format!("{count} generated floor plans (seeds from {seed})")
+            }
         }
     }
 
@@ -59,6 +68,23 @@ impl MapSource {
                 Dataset::load(data_root, &LoadOptions::validation())?
             }
             MapSource::Folder(dir) => folder::load(dir, Source::Folder, Licence::Generated, None)?,
+            MapSource::Procgen { count, seed } => {
+                let params = mapmae::procgen::GeneratorParams::default();
+                (0..*count as u64)
+                    .map(|i| {
+                        let s = seed.wrapping_add(i);
+                        mapmae::procgen::generate(&params, s)
+                            .map(|map| MapSample {
+                                id: format!("generated/{s}"),
+                                source: Source::Generated,
+                                building: s.to_string(),
+                                licence: Licence::Generated,
+                                map,
+                            })
+                            .map_err(|e| StudyError::invalid(format!("procgen seed {s}: {e}")))
+                    })
+                    .collect::<Result<Vec<_>, _>>()?
+            }
         };
         maps.sort_by(|a, b| a.id.cmp(&b.id));
         if maps.is_empty() {
@@ -153,6 +179,21 @@ pub fn largest_free_region(map: &ClassMap) -> Vec<Cell> {
     }
     best.sort_by_key(|c| (c.y, c.x));
     best
+}
+
+/// Size of the largest connected free region and its share of all free pixels (1 for a map
+/// without free pixels): a map whose free space falls apart (closed doors) strands its robots.
+pub fn free_connectivity(map: &ClassMap) -> (usize, f64) {
+    let free = map.data.iter().filter(|&&c| c == Class::Free).count();
+    let largest = largest_free_region(map).len();
+    (
+        largest,
+        if free == 0 {
+            1.0
+        } else {
+            largest as f64 / free as f64
+        },
+    )
 }
 
 /// The known map in the API's terms: a PNG in the class colours with every unobserved pixel
@@ -491,6 +532,9 @@ mod tests {
         assert!(r.iter().all(|c| c.x >= 4), "{r:?}");
         assert_eq!(r.len(), 6 * 6 - 1);
         assert!(largest_free_region(&ClassMap::filled(4, 4, Class::Outside)).is_empty());
+        let (n, share) = free_connectivity(&m);
+        assert_eq!(n, 35);
+        assert!((share - 35.0 / 53.0).abs() < 1e-12);
     }
 
     #[test]

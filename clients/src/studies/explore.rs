@@ -19,8 +19,12 @@
 //!    the model's work (the part worth measuring over the API) in the one explore call.
 //!
 //! A run stops at the target (with `stop_at_target`, the default: nothing after it changes the
-//! result), when the strategy says `done`, at the step cap, or when a step changed nothing
-//! (same robots, same knowledge, same centres: every later step would be identical).
+//! result), when the strategy is done, at the step cap, or when a step changed nothing (same
+//! robots, same knowledge, same centres: every later step would be identical). "Done" is the
+//! server's `done` when nothing is left to explore or KMeans-R's team has gathered at the
+//! centre; KMeans-U and -U2 also say `done` as soon as their centres move less than 1 px in a
+//! step, which with `until_target` (the default) does not end the run: the paper reports the
+//! coverage at 95 % for every run, so the robots keep heading for the (stable) centres.
 //!
 //! Starts: per (map, run) a seeded base cell in the largest connected free region and the other
 //! robots on distinct free cells of that region within 16 px of it (a team deployed together);
@@ -43,8 +47,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    cells_to_field, decode_classes, derive_seed, floats_from_field, floats_to_field, known_request,
-    largest_free_region, markdown_table, progress, write_text, ResultsCsv, RunRow,
+    cells_to_field, decode_classes, derive_seed, floats_from_field, floats_to_field,
+    free_connectivity, known_request, largest_free_region, markdown_table, progress, write_text,
+    ResultsCsv, RunRow,
 };
 use super::plan_api::{self, ExploreBody};
 use super::plot::{histogram_panels, line_chart, save_png, HistPanel, Series, SERIES};
@@ -104,9 +109,14 @@ pub struct ExploreConfig {
     /// Accuracy the prediction must reach.
     pub target: f64,
     pub stop_at_target: bool,
+    /// Ignore a `done` that only says the k-means centres have stabilised (see [`run_one`]).
+    pub until_target: bool,
     pub seed: u64,
     /// Maps whose largest free region is smaller are skipped (nothing to explore).
     pub min_free: usize,
+    /// Maps whose largest free region holds a smaller share of the free pixels are skipped:
+    /// with closed doors (the R2V plans) robots could never leave their room.
+    pub min_connected: f64,
     pub out_dir: PathBuf,
     pub quiet: bool,
 }
@@ -122,8 +132,10 @@ impl Default for ExploreConfig {
             max_steps: 200,
             target: 0.95,
             stop_at_target: true,
+            until_target: true,
             seed: 0,
             min_free: 2000,
+            min_connected: 0.9,
             out_dir: PathBuf::from("results/explore"),
             quiet: false,
         }
@@ -163,6 +175,13 @@ impl RunRow for ExploreRow {
 
 fn run_key(map: &str, run: usize, alg: &str) -> String {
     format!("{map}|{run}|{alg}")
+}
+
+/// Whether a map suits the study: a free region of at least `min_free` pixels holding at least
+/// `min_connected` of the free space.
+pub fn usable(map: &ClassMap, cfg: &ExploreConfig) -> bool {
+    let (largest, share) = free_connectivity(map);
+    largest >= cfg.min_free.max(cfg.robots) && share >= cfg.min_connected
 }
 
 /// Seeded start cells (see the module docs), all in the largest free region.
@@ -270,7 +289,11 @@ pub async fn run_one(
                 break;
             }
         }
-        if reply.done {
+        // KMeans-U and -U2 call themselves done once their centres stop moving; the paper
+        // measures the coverage at 95 % for every run, so with `until_target` that only ends a
+        // run when nothing is left to explore (or KMeans-R's team has gathered).
+        let finished = reply.candidates == 0 || reply.phase == ExplorePhase::Return;
+        if reply.done && (finished || !cfg.until_target) {
             out.stop = "done";
             break;
         }
@@ -443,28 +466,29 @@ pub async fn run(
             cfg.target
         )));
     }
-    let mut usable = Vec::new();
+    let mut kept = Vec::new();
     let mut skipped_maps = Vec::new();
     for m in maps {
-        if largest_free_region(&m.map).len() >= cfg.min_free.max(cfg.robots) {
-            usable.push(m);
+        if usable(&m.map, cfg) {
+            kept.push(m);
         } else {
             skipped_maps.push(m.id.clone());
         }
     }
-    if usable.is_empty() {
+    if kept.is_empty() {
         return Err(StudyError::invalid(format!(
-            "no map has a free region of {} pixels",
-            cfg.min_free
+            "no map has a connected free region of {} pixels holding {:.0} % of its free space",
+            cfg.min_free,
+            cfg.min_connected * 100.0
         )));
     }
     let csv_path = cfg.out_dir.join("explore.csv");
     let mut csv = ResultsCsv::<ExploreRow>::open(&csv_path)?;
-    let total = usable.len() * cfg.runs * cfg.algorithms.len();
+    let total = kept.len() * cfg.runs * cfg.algorithms.len();
     let pb = progress(total, "explore", cfg.quiet);
     let mut wanted = HashSet::new();
     let mut ran = 0;
-    for m in &usable {
+    for m in &kept {
         for run in 0..cfg.runs {
             let seed = derive_seed(cfg.seed, &[&m.id, &run.to_string()]);
             let starts = start_cells(&m.map, cfg.robots, seed)?;
@@ -510,9 +534,10 @@ pub async fn run(
     let mut md = markdown(&rows, &cfg.algorithms, cfg.target);
     if !skipped_maps.is_empty() {
         md.push_str(&format!(
-            "\n{} map(s) skipped for a free region under {} px.\n",
+            "\n{} map(s) skipped: free region under {} px or under {:.0} % of the free space.\n",
             skipped_maps.len(),
-            cfg.min_free
+            cfg.min_free,
+            cfg.min_connected * 100.0
         ));
     }
     write_text(&cfg.out_dir.join("explore.md"), &md)?;

@@ -24,7 +24,8 @@ use mapmae::scoring::{image_scores, label_scores, patch_region, summarize};
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    decode_rgb, markdown_table, masked_request, mean_std, progress, write_text, ResultsCsv, RunRow,
+    decode_rgb, markdown_table, masked_request, mean_std, progress, spread, write_text, ResultsCsv,
+    RunRow,
 };
 use super::plan_api;
 use super::plot::{save_png, Canvas, BLACK, GREY, WHITE};
@@ -55,7 +56,7 @@ pub struct FovConfig {
     /// Rings to hide, each in 1..=3.
     pub rings: Vec<usize>,
     pub out_dir: PathBuf,
-    /// Maps shown in each ring's sample grid (the first ones of the selection).
+    /// Maps shown in each ring's sample grid (spread over the selection).
     pub samples: usize,
     pub quiet: bool,
 }
@@ -332,7 +333,11 @@ fn sample_grid(rings: usize, samples: &[(&MapSample, RgbImage)]) -> Result<RgbIm
     cv.text(
         gap as i64,
         15,
-        &format!("{:.2}X EXPANSION ({rings} RING)", expansion(rings)),
+        &format!(
+            "{:.2}X EXPANSION ({rings} RING{})",
+            expansion(rings),
+            if rings > 1 { "S" } else { "" }
+        ),
         1,
         GREY,
     );
@@ -392,9 +397,10 @@ pub async fn run(
         .cloned()
         .collect();
     let mut figures = Vec::new();
+    let shown = spread(maps, cfg.samples);
     for &k in &cfg.rings {
         let mut samples = Vec::new();
-        for m in maps.iter().take(cfg.samples) {
+        for m in &shown {
             samples.push((m, composite_for(client, &m.map, k).await?));
         }
         if samples.is_empty() {

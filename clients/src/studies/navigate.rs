@@ -18,7 +18,8 @@
 //! by its frontier rather than by the step length, which is the situation the comparison is
 //! about. Runs end at the goal (success), when no path exists, or at the step cap.
 //!
-//! Pairs: on each map (the ones with the largest connected free region), seeded starts in that
+//! Pairs: on each map (among the maps whose free space is connected, the ones with the largest
+//! free region), seeded starts in that
 //! region and goals drawn among the cells whose geodesic distance from the start is at least
 //! 70 % of the farthest one's (and at least `min_distance`): far apart, reachable in the truth.
 //! Both methods run on the same pairs.
@@ -39,8 +40,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    cells_from_field, cells_to_field, decode_rgb, derive_seed, known_request, largest_free_region,
-    markdown_table, mean_std, progress, write_text, ResultsCsv, RunRow,
+    cells_from_field, cells_to_field, decode_rgb, derive_seed, free_connectivity, known_request,
+    largest_free_region, markdown_table, mean_std, progress, write_text, ResultsCsv, RunRow,
 };
 use super::plan_api::{self, NavigateBody};
 use super::plot::{save_png, Canvas, BLACK, WHITE};
@@ -62,8 +63,11 @@ pub struct NavConfig {
     /// Shortest geodesic start-goal distance accepted, pixels.
     pub min_distance: f64,
     pub seed: u64,
-    /// Pairs drawn in the example figure.
+    /// Pairs drawn in the example figure (the first pair of each of the first maps).
     pub examples: usize,
+    /// Only maps whose largest free region holds this share of the free pixels are used (see
+    /// `explore::ExploreConfig::min_connected`).
+    pub min_connected: f64,
     pub out_dir: PathBuf,
     pub quiet: bool,
 }
@@ -79,6 +83,7 @@ impl Default for NavConfig {
             min_distance: 100.0,
             seed: 0,
             examples: 2,
+            min_connected: 0.9,
             out_dir: PathBuf::from("results/navigate"),
             quiet: false,
         }
@@ -525,7 +530,12 @@ pub async fn run(
             "need maps, pairs and max_step of at least 1",
         ));
     }
-    let chosen = largest_maps(maps, cfg.maps);
+    let connected: Vec<MapSample> = maps
+        .iter()
+        .filter(|m| free_connectivity(&m.map).1 >= cfg.min_connected)
+        .cloned()
+        .collect();
+    let chosen = largest_maps(&connected, cfg.maps);
     if chosen.is_empty() {
         return Err(StudyError::invalid("no maps to navigate"));
     }
@@ -583,9 +593,9 @@ pub async fn run(
         .collect();
     let md = markdown(&rows);
     write_text(&cfg.out_dir.join("navigate.md"), &md)?;
-    // Example figure: the first pairs, with the prediction the predictive robot started from.
+    // Example figure: the first pair of each map, with the prediction the robot started from.
     let mut examples = Vec::new();
-    for (m, j, pair) in order.iter().take(cfg.examples) {
+    for (m, j, pair) in order.iter().filter(|o| o.1 == 0).take(cfg.examples) {
         let find = |method: &str| rows.iter().find(|r| r.key() == run_key(&m.id, *j, method));
         let (Some(p), Some(n)) = (find(PREDICTIVE), find(NON_PREDICTIVE)) else {
             continue;
