@@ -61,6 +61,11 @@ impl ServerConfig {
             .map_err(|e| format!("bad --host/--port: {e}"))
     }
 
+    /// The defaults (and any `MAPMAE_*` environment variables), as with no flags.
+    pub fn defaults() -> Self {
+        ServerConfig::parse_from(["mapmae-server"])
+    }
+
     /// Settings for tests: everything default, a given model.
     pub fn for_model(model: impl Into<String>) -> Self {
         let mut c = ServerConfig::parse_from(["mapmae-server"]);
