@@ -141,6 +141,9 @@ pub struct SchemeRow {
     pub hidden_share: f64,
     pub miou_masked: f64,
     pub miou_masked_pooled: f64,
+    /// Per-class IoU of the pooled masked confusion (free, occupied, outside); NaN when a
+    /// class is in neither truth nor prediction. Thin walls make `occupied` the hard one.
+    pub iou_masked_pooled: [f64; 3],
     pub miou_full: f64,
     pub acc_masked: f64,
     pub acc_full: f64,
@@ -202,7 +205,7 @@ pub fn evaluate(
             "need at least one map and a positive batch".into(),
         ));
     }
-    if patch == 0 || size % patch != 0 {
+    if patch == 0 || !size.is_multiple_of(patch) {
         return Err(EvalError::Invalid(format!(
             "patch {patch} does not tile a {size} px map"
         )));
@@ -276,16 +279,17 @@ fn summarise(
     let masked: Vec<&LabelScores> = scores.iter().filter_map(|s| s.masked.as_ref()).collect();
     let mut pooled = [[0u64; 3]; 3];
     for m in &masked {
-        for t in 0..3 {
-            for p in 0..3 {
-                pooled[t][p] += m.confusion[t][p];
+        for (row, add) in pooled.iter_mut().zip(&m.confusion) {
+            for (cell, &n) in row.iter_mut().zip(add) {
+                *cell += n;
             }
         }
     }
-    let miou_masked_pooled = if masked.is_empty() {
-        f64::NAN
+    let (miou_masked_pooled, iou_masked_pooled) = if masked.is_empty() {
+        (f64::NAN, [f64::NAN; 3])
     } else {
-        LabelScores::from_confusion(pooled)?.miou
+        let p = LabelScores::from_confusion(pooled)?;
+        (p.miou, p.iou.map(|v| v.unwrap_or(f64::NAN)))
     };
     Ok(SchemeRow {
         predictor: predictor.to_string(),
@@ -294,6 +298,7 @@ fn summarise(
         hidden_share,
         miou_masked: mean(masked.iter().map(|m| m.miou)),
         miou_masked_pooled,
+        iou_masked_pooled,
         miou_full: mean(scores.iter().map(|s| s.full.miou)),
         acc_masked: mean(masked.iter().map(|m| m.pixel_accuracy)),
         acc_full: mean(scores.iter().map(|s| s.full.pixel_accuracy)),
@@ -304,13 +309,16 @@ fn summarise(
     })
 }
 
-const COLUMNS: [&str; 12] = [
+const COLUMNS: [&str; 15] = [
     "predictor",
     "scheme",
     "maps",
     "hidden_share",
     "miou_masked",
     "miou_masked_pooled",
+    "iou_free_masked_pooled",
+    "iou_occupied_masked_pooled",
+    "iou_outside_masked_pooled",
     "miou_full",
     "acc_masked",
     "acc_full",
@@ -319,7 +327,7 @@ const COLUMNS: [&str; 12] = [
     "ssim",
 ];
 
-fn cells(r: &SchemeRow) -> [String; 12] {
+fn cells(r: &SchemeRow) -> [String; 15] {
     [
         r.predictor.clone(),
         r.scheme.clone(),
@@ -327,6 +335,9 @@ fn cells(r: &SchemeRow) -> [String; 12] {
         format!("{:.3}", r.hidden_share),
         format!("{:.4}", r.miou_masked),
         format!("{:.4}", r.miou_masked_pooled),
+        format!("{:.4}", r.iou_masked_pooled[0]),
+        format!("{:.4}", r.iou_masked_pooled[1]),
+        format!("{:.4}", r.iou_masked_pooled[2]),
         format!("{:.4}", r.miou_full),
         format!("{:.4}", r.acc_masked),
         format!("{:.4}", r.acc_full),
@@ -436,6 +447,8 @@ mod tests {
         let r = &evaluate(&free, &maps, &schemes, 0, 2, |_, _| {}).unwrap()[0];
         assert!((r.acc_masked - 0.5).abs() < 1e-12);
         assert!((r.miou_masked - 0.25).abs() < 1e-12, "{}", r.miou_masked);
+        assert_eq!(r.iou_masked_pooled[..2], [0.5, 0.0]);
+        assert!(r.iou_masked_pooled[2].is_nan(), "outside is in neither map");
         // Whole map: 1024 px, 640 correct (512 free + 128 known occupied).
         assert!((r.acc_full - 640.0 / 1024.0).abs() < 1e-12);
         assert!(r.mse > 0.0 && r.ssim < 1.0);

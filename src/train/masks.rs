@@ -93,15 +93,17 @@ fn footprint_union<R: Rng>(
     walk: &FootprintWalk,
     rng: &mut R,
 ) -> Result<Vec<usize>> {
-    if walk.max_robots == 0 || walk.footprint_patches == 0 || walk.footprint_patches % 2 == 0 {
+    if walk.max_robots == 0 || walk.footprint_patches.is_multiple_of(2) {
         return Err(TrainError::Invalid(
             "footprint walks need at least one robot and an odd footprint side".into(),
         ));
     }
     let ok = |v: f64| (0.0..=1.0).contains(&v);
-    if !(ok(walk.min_visible) && ok(walk.max_visible) && walk.min_visible <= walk.max_visible)
-        || !ok(walk.turn_probability)
-    {
+    let valid = ok(walk.min_visible)
+        && ok(walk.max_visible)
+        && walk.min_visible <= walk.max_visible
+        && ok(walk.turn_probability);
+    if !valid {
         return Err(TrainError::Invalid(
             "footprint visible shares and turn probability must lie in [0, 1], min <= max".into(),
         ));
@@ -238,10 +240,10 @@ impl MaskMix {
                 return Ok(v);
             }
         }
-        Ok(MaskScheme::Random {
+        MaskScheme::Random {
             ratio: self.random_ratio,
         }
-        .visible(grid, rng)?)
+        .visible(grid, rng)
     }
 }
 

@@ -52,6 +52,8 @@ impl TrainConfig {
                 min_lr: 1e-5,
                 warmup_steps: (total_steps / 20).max(1).min(total_steps),
                 total_steps,
+                cosine_steps: None,
+                cooldown_steps: 0,
             },
             adamw: AdamWConfig::default(),
             masks: MaskMix::default(),
@@ -145,6 +147,27 @@ impl Trainer {
     /// Continues the run saved in `dir` (or in its `.old` twin when a save was interrupted
     /// mid-swap). `data` must be the interrupted run's (checked by fingerprint).
     pub fn resume(dir: &Path, data: TrainData, device: &Device) -> Result<Self> {
+        Self::resume_inner(dir, data, device, None)
+    }
+
+    /// [`Trainer::resume`] under a new learning-rate schedule, allowed only when it gives the
+    /// same rates for every update already made (e.g. moving a cool-down that has not begun),
+    /// so the continued run is exactly a fresh run with the new schedule.
+    pub fn resume_with_schedule(
+        dir: &Path,
+        data: TrainData,
+        device: &Device,
+        schedule: LrSchedule,
+    ) -> Result<Self> {
+        Self::resume_inner(dir, data, device, Some(schedule))
+    }
+
+    fn resume_inner(
+        dir: &Path,
+        data: TrainData,
+        device: &Device,
+        schedule: Option<LrSchedule>,
+    ) -> Result<Self> {
         let dir = find_checkpoint(dir).ok_or_else(|| TrainError::State {
             path: dir.to_path_buf(),
             message: format!("no {STATE_FILE} here (nor in a .old twin)"),
@@ -169,6 +192,21 @@ impl Trainer {
                           sources, generator settings and seed are needed to continue it)"
                     .into(),
             });
+        }
+        let mut state = state;
+        if let Some(new) = schedule {
+            new.validate()?;
+            if !new.agrees_until(&state.config.schedule, state.step) {
+                return Err(TrainError::State {
+                    path: state_path,
+                    message: format!(
+                        "the new learning-rate schedule changes some of the {} updates already made; \
+                         only the future may change (e.g. a cool-down that has not started)",
+                        state.step
+                    ),
+                });
+            }
+            state.config.schedule = new;
         }
         state.config.validate()?;
         let tensors = params::load_tensors(&dir, &state.config.model, device)?;

@@ -59,6 +59,14 @@ struct Args {
     /// Warm-up steps (default: 5 % of --steps).
     #[arg(long)]
     warmup: Option<u64>,
+    /// Horizon of the cosine when longer than --steps: the cosine of a longer plan, cut short
+    /// by --cooldown (lets a run be shortened, while its cool-down has not begun, and still
+    /// be exactly reproducible by one command).
+    #[arg(long)]
+    cosine_steps: Option<u64>,
+    /// The last N steps decay linearly to --min-lr.
+    #[arg(long, default_value_t = 0)]
+    cooldown: u64,
     #[arg(long, default_value_t = 0.05)]
     weight_decay: f64,
     #[arg(long, default_value_t = 0)]
@@ -182,6 +190,12 @@ fn config(args: &Args) -> Result<TrainConfig> {
     if let Some(w) = args.warmup {
         cfg.schedule.warmup_steps = w;
     }
+    cfg.schedule.cosine_steps = args.cosine_steps;
+    cfg.schedule.cooldown_steps = args.cooldown;
+    if let (Some(c), None) = (args.cosine_steps, args.warmup) {
+        // The default warm-up follows the plan, not the cut.
+        cfg.schedule.warmup_steps = (c / 20).max(1).min(args.steps);
+    }
     cfg.adamw.weight_decay = args.weight_decay;
     match args.mask_weights.as_slice() {
         [r, f, p] => {
@@ -208,7 +222,7 @@ fn main() -> Result<()> {
     let data = training_data(&args, cfg.model.image_size)?;
     let mut trainer = match find_checkpoint(&ckpt_dir) {
         Some(_) => {
-            let t = Trainer::resume(&ckpt_dir, data, &device)?;
+            let t = Trainer::resume_with_schedule(&ckpt_dir, data, &device, cfg.schedule)?;
             if t.config() != &cfg {
                 bail!(
                     "{} was made with other options; rerun with the same options, or --fresh",

@@ -289,3 +289,40 @@ fn bad_options_are_refused() {
     );
     assert!(missing.is_err());
 }
+
+#[test]
+fn resume_may_change_only_the_future_schedule() {
+    let dev = Device::Cpu;
+    let mut planned = tiny_config(12);
+    planned.schedule.warmup_steps = 2;
+    // The same run planned for 12 steps, cut to 8 with a 3-step cool-down from step 5.
+    let mut cut = planned.clone();
+    cut.schedule.total_steps = 8;
+    cut.schedule.cosine_steps = Some(12);
+    cut.schedule.cooldown_steps = 3;
+    let mut fresh = Trainer::new(cut.clone(), &Start::Scratch, tiny_data(true), &dev).unwrap();
+    let reference: Vec<f32> =
+        std::iter::from_fn(|| (!fresh.is_done()).then(|| fresh.step().unwrap().loss)).collect();
+    assert_eq!(reference.len(), 8);
+
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("checkpoint");
+    let mut first = Trainer::new(planned.clone(), &Start::Scratch, tiny_data(true), &dev).unwrap();
+    let mut losses: Vec<f32> = (0..4).map(|_| first.step().unwrap().loss).collect();
+    first.save_checkpoint(&ckpt).unwrap();
+    let mut resumed =
+        Trainer::resume_with_schedule(&ckpt, tiny_data(true), &dev, cut.schedule).unwrap();
+    while !resumed.is_done() {
+        losses.push(resumed.step().unwrap().loss);
+    }
+    assert_eq!(losses, reference);
+    assert_eq!(resumed.config(), &cut);
+
+    // A schedule that rewrites updates already made is refused.
+    let mut past = planned.schedule;
+    past.base_lr *= 2.0;
+    let err = Trainer::resume_with_schedule(&ckpt, tiny_data(true), &dev, past)
+        .err()
+        .expect("must refuse");
+    assert!(err.to_string().contains("already made"), "{err}");
+}
