@@ -7,31 +7,16 @@ use std::sync::OnceLock;
 use std::time::Duration;
 
 use mapmae::model::{weights, MaeConfig};
-use mapmae::server::ServerConfig;
+use mapmae::server::{ServerConfig, Spawned};
 use mapmae_clients::api::MapmaeClient;
 use mapmae_clients::load::{self, Endpoint, LoadConfig, LoadReport, MapSource, Scenario};
-use tokio::sync::oneshot;
-
-/// A minute model with the service's geometry (224 px maps, 16 px patches).
-fn tiny_config() -> MaeConfig {
-    MaeConfig {
-        hidden_size: 32,
-        num_hidden_layers: 1,
-        num_attention_heads: 2,
-        intermediate_size: 64,
-        decoder_hidden_size: 32,
-        decoder_num_hidden_layers: 1,
-        decoder_num_attention_heads: 2,
-        decoder_intermediate_size: 64,
-        ..MaeConfig::small_map()
-    }
-}
 
 fn tiny_model_dir() -> PathBuf {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = std::env::temp_dir().join(format!("mapmae-load-model-{}", std::process::id()));
-        weights::write_random_checkpoint(&dir, &tiny_config(), 42).expect("write tiny model");
+        weights::write_random_checkpoint(&dir, &MaeConfig::tiny_service(), 42)
+            .expect("write tiny model");
         dir
     })
     .clone()
@@ -39,8 +24,7 @@ fn tiny_model_dir() -> PathBuf {
 
 struct Server {
     base: String,
-    stop: oneshot::Sender<()>,
-    handle: tokio::task::JoinHandle<()>,
+    spawned: Spawned,
 }
 
 async fn start(max_concurrent: usize, queue_depth: usize, max_batch: usize) -> Server {
@@ -49,39 +33,22 @@ async fn start(max_concurrent: usize, queue_depth: usize, max_batch: usize) -> S
     cfg.max_concurrent = max_concurrent;
     cfg.queue_depth = queue_depth;
     cfg.max_batch = max_batch;
-    let (stop, stop_rx) = oneshot::channel::<()>();
-    let (addr_tx, addr_rx) = oneshot::channel();
-    let handle = tokio::spawn(async move {
-        mapmae::server::serve(
-            cfg,
-            async move {
-                let _ = stop_rx.await;
-            },
-            move |a| {
-                let _ = addr_tx.send(a);
-            },
-        )
-        .await
-        .expect("server runs");
-    });
-    let addr = tokio::time::timeout(Duration::from_secs(60), addr_rx)
+    let spawned = tokio::time::timeout(Duration::from_secs(60), mapmae::server::spawn(cfg))
         .await
         .expect("bound in time")
-        .expect("bound");
+        .expect("server starts");
     Server {
-        base: format!("http://{addr}"),
-        stop,
-        handle,
+        base: spawned.url(),
+        spawned,
     }
 }
 
 impl Server {
     async fn stop(self) {
-        let _ = self.stop.send(());
-        tokio::time::timeout(Duration::from_secs(30), self.handle)
+        tokio::time::timeout(Duration::from_secs(30), self.spawned.stop())
             .await
             .expect("shuts down")
-            .expect("server task");
+            .expect("clean shutdown");
     }
 }
 
