@@ -114,8 +114,10 @@ mod tests {
         assert_eq!(p.dims(), &[1, 4, 12]);
         let v = p.flatten_all().unwrap().to_vec1::<f32>().unwrap();
         // patch 1 = row 0, col 1 -> pixels x in 2..4, y in 0..2; element (i=0, j=1, c=2)
-        let idx = 12 + (0 * 2 + 1) * 3 + 2;
-        assert_eq!(v[idx], (2 * 16 + 0 * 4 + 3) as f32);
+        let (i, j, c) = (0usize, 1usize, 2usize);
+        let idx = 12 + (i * 2 + j) * 3 + c;
+        // channel 2, y = i (row 0 of patch row 0), x = 2 + j
+        assert_eq!(v[idx], (c * 16 + i * 4 + 2 + j) as f32);
         let back = unpatchify(&p, 2, 2, 3).unwrap();
         assert_eq!(back.flatten_all().unwrap().to_vec1::<f32>().unwrap(), data);
     }
