@@ -319,8 +319,8 @@ mod tests {
                 continue;
             }
             let near = nearest_known(&known, size);
-            for i in 0..size * size {
-                let j = near[i].expect("some pixel is known");
+            for (i, n) in near.iter().enumerate() {
+                let j = n.expect("some pixel is known");
                 assert!(known[j]);
                 let (x, y) = ((i % size) as i64, (i / size) as i64);
                 let (a, b) = ((j % size) as i64, (j / size) as i64);
@@ -349,7 +349,7 @@ mod tests {
             known,
         };
         let n = Baseline::new(BaselineKind::Nearest, size, 2)
-            .predict(&[input.clone()])
+            .predict(std::slice::from_ref(&input))
             .unwrap();
         let f = Baseline::new(BaselineKind::UnknownAsFree, size, 2)
             .predict(&[input])

@@ -167,18 +167,21 @@ impl MaeConfig {
                 return Err(format!("{name} must be positive"));
             }
         }
-        if self.hidden_size % self.num_attention_heads != 0 {
+        if !self.hidden_size.is_multiple_of(self.num_attention_heads) {
             return Err("hidden_size must be divisible by num_attention_heads".into());
         }
-        if self.decoder_hidden_size % self.decoder_num_attention_heads != 0 {
+        if !self
+            .decoder_hidden_size
+            .is_multiple_of(self.decoder_num_attention_heads)
+        {
             return Err(
                 "decoder_hidden_size must be divisible by decoder_num_attention_heads".into(),
             );
         }
-        if self.hidden_size % 4 != 0 || self.decoder_hidden_size % 4 != 0 {
+        if !self.hidden_size.is_multiple_of(4) || !self.decoder_hidden_size.is_multiple_of(4) {
             return Err("hidden sizes must be divisible by 4 (2-D sin-cos positions)".into());
         }
-        if self.image_size % self.patch_size != 0 {
+        if !self.image_size.is_multiple_of(self.patch_size) {
             return Err("image_size must be a multiple of patch_size".into());
         }
         if self.hidden_act != "gelu" {

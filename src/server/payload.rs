@@ -82,7 +82,7 @@ impl MapRequest {
                 "give exactly one of `image`, `occupancy_grid` or `map_server`".into(),
             ));
         }
-        let thresholds = self.thresholds.clone().unwrap_or_default();
+        let thresholds = self.thresholds.unwrap_or_default();
         if let Some(b64) = &self.image {
             let bytes = encode::base64_decode(b64)?;
             return Ok(LoadedMap {

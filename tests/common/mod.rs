@@ -51,11 +51,9 @@ pub fn floor_map() -> ClassMap {
     let mut m = ClassMap::filled(224, 224, Class::Outside);
     for y in 20..204 {
         for x in 20..204 {
-            let wall = y < 23
-                || y >= 201
-                || x < 23
-                || x >= 201
-                || (x >= 110 && x < 113 && !(100..130).contains(&y));
+            let wall = !(23..201).contains(&y)
+                || !(23..201).contains(&x)
+                || ((110..113).contains(&x) && !(100..130).contains(&y));
             m.set(x, y, if wall { Class::Occupied } else { Class::Free });
         }
     }
