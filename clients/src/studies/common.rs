@@ -538,6 +538,19 @@ mod tests {
     }
 
     #[test]
+    fn generated_maps_are_seeded_and_named_by_seed() {
+        let src = MapSource::Procgen { count: 2, seed: 5 };
+        let a = src.load().unwrap();
+        let ids: Vec<&str> = a.iter().map(|m| m.id.as_str()).collect();
+        assert_eq!(ids, ["generated/5", "generated/6"]);
+        assert_eq!(a, src.load().unwrap());
+        assert_ne!(a[0].map, a[1].map);
+        // Generated plans have doors: their free space is one region.
+        assert!(a.iter().all(|m| free_connectivity(&m.map).1 > 0.9));
+        assert!(MapSource::Procgen { count: 0, seed: 0 }.load().is_err());
+    }
+
+    #[test]
     fn seeds_depend_on_every_part() {
         let a = derive_seed(1, &["map", "0"]);
         assert_eq!(a, derive_seed(1, &["map", "0"]));

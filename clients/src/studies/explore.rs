@@ -10,7 +10,11 @@
 //!    composite of observed and predicted classes (`prediction_png`; KMeans-U2 also has the
 //!    server compute the uncertainty it clusters on).
 //! 2. Accuracy = `planning::map_accuracy` of that composite against the truth over all pixels;
-//!    coverage = `planning::coverage` (observed non-outside pixels / non-outside pixels).
+//!    coverage = `planning::coverage` (observed non-outside pixels / non-outside pixels). Also
+//!    recorded: the accuracy over the building only (the truth's non-outside pixels, the
+//!    denominator of coverage). Over all pixels the target can be out of reach even at full
+//!    coverage, because the outside beyond the outer walls is never sensed and has to be
+//!    predicted; over the building it is reached at full coverage at the latest.
 //! 3. Each robot plans **locally** with `planning::astar` on the costmap of what is known
 //!    (unknown as free, default inflation) and moves with `planning::advance` under
 //!    `MoveRule::ObservedOnly` for at most `max_step` moves, then senses its footprint. This is
@@ -18,8 +22,8 @@
 //!    locally saves three HTTP round trips per step without changing a single move, and keeps
 //!    the model's work (the part worth measuring over the API) in the one explore call.
 //!
-//! A run stops at the target (with `stop_at_target`, the default: nothing after it changes the
-//! result), when the strategy is done, at the step cap, or when a step changed nothing (same
+//! A run stops once both accuracies have reached the target (with `stop_at_target`, the
+//! default: nothing after that changes the result), when the strategy is done, at the step cap, or when a step changed nothing (same
 //! robots, same knowledge, same centres: every later step would be identical). "Done" is the
 //! server's `done` when nothing is left to explore or KMeans-R's team has gathered at the
 //! centre; KMeans-U and -U2 also say `done` as soon as their centres move less than 1 px in a
@@ -34,7 +38,7 @@ use std::collections::HashSet;
 use std::path::PathBuf;
 
 use mapmae::dataset::MapSample;
-use mapmae::grid::ClassMap;
+use mapmae::grid::{Class, ClassMap};
 use mapmae::planning::sim::composite;
 use mapmae::planning::{
     advance, astar, coverage, map_accuracy, sense, Cell, Costmap, CostmapParams, ExploreAlgorithm,
@@ -158,6 +162,9 @@ pub struct ExploreRow {
     /// Coverage when the accuracy first reached the target.
     pub coverage_at_target: Option<f64>,
     pub steps_at_target: Option<usize>,
+    /// The same for the accuracy over the building (non-outside pixels of the truth).
+    pub coverage_at_target_inside: Option<f64>,
+    pub steps_at_target_inside: Option<usize>,
     pub initial_coverage: f64,
     pub initial_accuracy: f64,
     pub final_coverage: f64,
@@ -220,6 +227,7 @@ pub struct RunOutcome {
     pub coverage: Vec<f64>,
     pub accuracy: Vec<f64>,
     pub at_target: Option<(f64, usize)>,
+    pub at_target_inside: Option<(f64, usize)>,
 }
 
 /// Runs one exploration over the API (see the module docs for the step).
@@ -249,7 +257,9 @@ pub async fn run_one(
         coverage: vec![coverage(truth, &known)?],
         accuracy: vec![],
         at_target: None,
+        at_target_inside: None,
     };
+    let inside: Vec<bool> = truth.data.iter().map(|&c| c != Class::Outside).collect();
     loop {
         let reply = plan_api::explore(
             client,
@@ -270,7 +280,9 @@ pub async fn run_one(
             detail: "no prediction_png although predict was true".into(),
         })?;
         let predicted = decode_classes(png, w, h, "/v1/plan/explore")?;
-        let acc = map_accuracy(&composite(&known, &predicted)?, truth, None)?;
+        let comp = composite(&known, &predicted)?;
+        let acc = map_accuracy(&comp, truth, None)?;
+        let acc_inside = map_accuracy(&comp, truth, Some(&inside))?;
         out.accuracy.push(acc);
         if reply.targets.len() != robots.len() {
             return Err(StudyError::Reply {
@@ -282,12 +294,16 @@ pub async fn run_one(
                 ),
             });
         }
+        let now = (*out.coverage.last().unwrap_or(&0.0), out.steps);
+        if out.at_target_inside.is_none() && acc_inside >= cfg.target {
+            out.at_target_inside = Some(now);
+        }
         if out.at_target.is_none() && acc >= cfg.target {
-            out.at_target = Some((*out.coverage.last().unwrap_or(&0.0), out.steps));
-            if cfg.stop_at_target {
-                out.stop = "target";
-                break;
-            }
+            out.at_target = Some(now);
+        }
+        if cfg.stop_at_target && out.at_target.is_some() && out.at_target_inside.is_some() {
+            out.stop = "target";
+            break;
         }
         // KMeans-U and -U2 call themselves done once their centres stop moving; the paper
         // measures the coverage at 95 % for every run, so with `until_target` that only ends a
@@ -354,18 +370,24 @@ pub struct ExploreReport {
     pub skipped_maps: Vec<String>,
 }
 
-/// The summary table: per algorithm, the coverage (and steps) at which the accuracy first
-/// reached the target, over the runs that reached it, plus how the other runs ended.
-pub fn markdown(rows: &[ExploreRow], algorithms: &[ExploreAlgorithm], target: f64) -> String {
+fn target_table(
+    rows: &[ExploreRow],
+    algorithms: &[ExploreAlgorithm],
+    at: impl Fn(&ExploreRow) -> (Option<f64>, Option<usize>),
+) -> String {
     let mut table = Vec::new();
     for &a in algorithms {
         let rs: Vec<&ExploreRow> = rows.iter().filter(|r| r.algorithm == api_name(a)).collect();
-        let cov: Vec<f64> = rs.iter().filter_map(|r| r.coverage_at_target).collect();
+        let cov: Vec<f64> = rs.iter().filter_map(|r| at(r).0).collect();
         let steps: Vec<f64> = rs
             .iter()
-            .filter_map(|r| r.steps_at_target.map(|s| s as f64))
+            .filter_map(|r| at(r).1.map(|s| s as f64))
             .collect();
-        let count = |s: &str| rs.iter().filter(|r| !r.reached && r.stop == s).count();
+        let count = |s: &str| {
+            rs.iter()
+                .filter(|r| at(r).0.is_none() && r.stop == s)
+                .count()
+        };
         let (median, mean, iqr) = match summarize(&cov) {
             Ok(s) => (
                 format!("{:.3}", s.median),
@@ -395,12 +417,7 @@ pub fn markdown(rows: &[ExploreRow], algorithms: &[ExploreAlgorithm], target: f6
             ),
         ]);
     }
-    let mut s = format!(
-        "Coverage at which the predicted map first reaches {:.0} % pixel accuracy (lower is \
-         better), over the runs that reached it:\n\n",
-        target * 100.0
-    );
-    s.push_str(&markdown_table(
+    markdown_table(
         &[
             "Algorithm",
             "Runs",
@@ -413,7 +430,27 @@ pub fn markdown(rows: &[ExploreRow], algorithms: &[ExploreAlgorithm], target: f6
             "Not reached: done / cap / stalled",
         ],
         &table,
-    ));
+    )
+}
+
+/// The summary tables: per algorithm, the coverage (and steps) at which the accuracy first
+/// reached the target, over the runs that reached it, plus how the other runs ended; first
+/// over all pixels, then over the building only.
+pub fn markdown(rows: &[ExploreRow], algorithms: &[ExploreAlgorithm], target: f64) -> String {
+    let pct = target * 100.0;
+    let mut s = format!(
+        "Coverage at which the predicted map first reaches {pct:.0} % pixel accuracy over all \
+         pixels (lower is better), over the runs that reached it:\n\n"
+    );
+    s.push_str(&target_table(rows, algorithms, |r| {
+        (r.coverage_at_target, r.steps_at_target)
+    }));
+    s.push_str(
+        "\nThe same with the accuracy taken over the building only (non-outside pixels):\n\n",
+    );
+    s.push_str(&target_table(rows, algorithms, |r| {
+        (r.coverage_at_target_inside, r.steps_at_target_inside)
+    }));
     s
 }
 
@@ -512,6 +549,8 @@ pub async fn run(
                     reached: o.at_target.is_some(),
                     coverage_at_target: o.at_target.map(|t| t.0),
                     steps_at_target: o.at_target.map(|t| t.1),
+                    coverage_at_target_inside: o.at_target_inside.map(|t| t.0),
+                    steps_at_target_inside: o.at_target_inside.map(|t| t.1),
                     initial_coverage: o.coverage.first().copied().unwrap_or(0.0),
                     initial_accuracy: o.accuracy.first().copied().unwrap_or(0.0),
                     final_coverage: o.coverage.last().copied().unwrap_or(0.0),
@@ -541,32 +580,45 @@ pub async fn run(
         ));
     }
     write_text(&cfg.out_dir.join("explore.md"), &md)?;
-    let panels: Vec<HistPanel> = cfg
-        .algorithms
-        .iter()
-        .enumerate()
-        .map(|(i, &a)| HistPanel {
-            label: paper_name(a).into(),
-            values: rows
-                .iter()
-                .filter(|r| r.algorithm == api_name(a))
-                .filter_map(|r| r.coverage_at_target)
-                .collect(),
-            colour: SERIES[i % SERIES.len()],
-        })
-        .collect();
-    let hist = cfg.out_dir.join("explore_hist.png");
-    save_png(
-        &histogram_panels(
-            &format!("COVERAGE AT {:.0}% ACCURACY", cfg.target * 100.0),
-            "COVERAGE (FRACTION OF NON-OUTSIDE PIXELS OBSERVED)",
-            &panels,
-            0.0,
-            1.0,
-            20,
-        ),
-        &hist,
-    )?;
+    let mut figures = Vec::new();
+    for (file, what, inside) in [
+        ("explore_hist.png", "ALL PIXELS", false),
+        ("explore_hist_inside.png", "BUILDING ONLY", true),
+    ] {
+        let panels: Vec<HistPanel> = cfg
+            .algorithms
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| HistPanel {
+                label: paper_name(a).into(),
+                values: rows
+                    .iter()
+                    .filter(|r| r.algorithm == api_name(a))
+                    .filter_map(|r| {
+                        if inside {
+                            r.coverage_at_target_inside
+                        } else {
+                            r.coverage_at_target
+                        }
+                    })
+                    .collect(),
+                colour: SERIES[i % SERIES.len()],
+            })
+            .collect();
+        let path = cfg.out_dir.join(file);
+        save_png(
+            &histogram_panels(
+                &format!("COVERAGE AT {:.0}% ACCURACY ({what})", cfg.target * 100.0),
+                "COVERAGE (FRACTION OF NON-OUTSIDE PIXELS OBSERVED)",
+                &panels,
+                0.0,
+                1.0,
+                20,
+            ),
+            &path,
+        )?;
+        figures.push(path);
+    }
     let levels: Vec<f64> = (0..=40).map(|i| i as f64 / 40.0).collect();
     let series: Vec<Series> = cfg
         .algorithms
@@ -602,7 +654,10 @@ pub async fn run(
         rows,
         markdown: md,
         csv: csv_path,
-        figures: vec![hist, curves],
+        figures: {
+            figures.push(curves);
+            figures
+        },
         ran,
         skipped_maps,
     })
@@ -625,6 +680,8 @@ mod tests {
             reached: cov.is_some(),
             coverage_at_target: cov,
             steps_at_target: cov.map(|_| 2),
+            coverage_at_target_inside: cov.map(|c| c - 0.1),
+            steps_at_target_inside: cov.map(|_| 1),
             initial_coverage: 0.1,
             initial_accuracy: 0.5,
             final_coverage: 0.6,
@@ -689,6 +746,8 @@ mod tests {
         assert!(md.contains("| 0 / 1 / 0 |"));
         assert!(md.contains("| KMeans-U | 1 | 0 | - |"));
         assert!(md.contains("| 1 / 0 / 0 |"));
+        // The building-only table has its own coverages (0.7 and 0.5 here).
+        assert!(md.contains("| Lawnmower | 3 | 2 | 0.600 | 0.600 |"), "{md}");
     }
 
     #[test]

@@ -334,7 +334,7 @@ pub fn markdown(rows: &[NavRow]) -> String {
         let fallbacks: Vec<f64> = rs.iter().map(|r| r.fallbacks as f64).collect();
         table.push(vec![
             if method == PREDICTIVE {
-                "Predictive (MAE, unknown = predicted)".to_string()
+                "Predictive (unknown = predicted)".to_string()
             } else {
                 "Non-predictive (unknown = free)".to_string()
             },
@@ -456,7 +456,7 @@ fn example_figure(
         cv.text(
             gap as i64,
             top + 12,
-            "LEFT: PREDICTION AT THE START (LIGHT = PREDICTED)",
+            "LEFT: PREDICTED CLASSES AT THE START (LIGHT = PREDICTED)",
             1,
             BLACK,
         );
@@ -603,12 +603,14 @@ pub async fn run(
         let mut known = KnownMap::unknown(m.map.width, m.map.height);
         sense(&m.map, &mut known, pair.start, cfg.footprint)?;
         let reply = plan_api::inpaint(client, &known_request(&known)?).await?;
-        let pred = decode_rgb(
+        // The classes the planner reads (nearest class colour of the composite).
+        let pred = ClassMap::from_rgb_nearest(&decode_rgb(
             &reply.composite_png,
             m.map.width,
             m.map.height,
             "/v1/inpaint",
-        )?;
+        )?)
+        .to_rgb();
         examples.push((m.map.clone(), pred, known.known.clone(), p, n));
     }
     let mut figures = Vec::new();

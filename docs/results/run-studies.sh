@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Runs the three paper studies against a running server and writes everything docs/results.md
+# quotes into docs/results/<model>/. Usage (from the repository root):
+#
+#   cargo run --release --bin mapmae-server &            # the default model, port 8080
+#   bash docs/results/run-studies.sh                     # results in docs/results/mapmae-small/
+#   MODEL=nearest PORT=8091 bash docs/results/run-studies.sh   # against `--model nearest`
+#
+# Every study appends one CSV row per finished run and skips finished runs when rerun, so an
+# interrupted script can simply be started again. The settings are the ones docs/results.md
+# reports; they are smaller than the paper's (see there) so that the whole script finishes
+# in about half an hour on a 2-core machine.
+set -euo pipefail
+MODEL=${MODEL:-mapmae-small}
+PORT=${PORT:-8080}
+SERVER=http://127.0.0.1:$PORT
+OUT=docs/results/$MODEL
+cargo build --release -p mapmae-clients --bin mapmae-fov --bin mapmae-explore --bin mapmae-navigate
+bin=target/release
+# 1. FoV expansion: every map of the validation split, rings 1-3.
+$bin/mapmae-fov --server "$SERVER" --out "$OUT/fov" --quiet > /dev/null
+# 2. Navigation: 20 start-goal pairs on the 5 largest connected validation maps, then on the 5
+#    largest of 20 generated floor plans.
+$bin/mapmae-navigate --server "$SERVER" --out "$OUT/navigate" --quiet > /dev/null
+$bin/mapmae-navigate --server "$SERVER" --procgen 20 --out "$OUT/navigate-procgen" --quiet > /dev/null
+# 3. Exploration (skipped for the baseline, whose KMeans-U2 variance means nothing): 17 of the
+#    34 connected validation maps x 3 runs, then 16 generated floor plans x 2 runs, 4 algorithms,
+#    60-step cap.
+if [ "$MODEL" != nearest ]; then
+  $bin/mapmae-explore --server "$SERVER" --maps-limit 17 --runs 3 --max-steps 60 \
+    --out "$OUT/explore" --quiet > /dev/null
+  $bin/mapmae-explore --server "$SERVER" --procgen 16 --runs 2 --max-steps 60 \
+    --out "$OUT/explore-procgen" --quiet > /dev/null
+fi
+for f in "$OUT"/*/*.md; do echo "== $f"; cat "$f"; done
