@@ -287,48 +287,11 @@ impl UncertaintyReply {
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
-pub struct StatusReply {
-    pub status: String,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-pub struct ModelInfoReply {
-    pub id: String,
-    pub source: String,
-    pub sha256: String,
-    pub learned: bool,
-    pub licence: String,
-    pub untrained: bool,
-    pub config: Option<mapmae::model::MaeConfig>,
-    pub parameters: Option<usize>,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-pub struct LimitsReply {
-    pub workers: usize,
-    pub max_batch: usize,
-    pub max_concurrent: usize,
-    pub queue_depth: usize,
-    pub payload_limit: usize,
-    pub max_pixels: u64,
-    pub request_timeout_ms: u64,
-    pub max_uncertainty_samples: usize,
-    pub max_uncertainty_sigma: f32,
-    pub max_robots: usize,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-pub struct InfoReply {
-    pub service: String,
-    pub version: String,
-    pub model: ModelInfoReply,
-    pub limits: LimitsReply,
-    pub api_key_required: bool,
-    pub uptime_s: f64,
-    pub queued: usize,
-    pub ready: bool,
-}
+/// `/health`, `/live` and `/info` answers: the server's own types, so the two cannot drift.
+pub use mapmae::server::routes::probe::{
+    Info as InfoReply, Limits as LimitsReply, Status as StatusReply,
+};
+pub use mapmae::server::ModelInfo as ModelInfoReply;
 
 /// A cheap-to-clone handle on one server. Each clone shares one connection pool; give each
 /// simulated robot its own `MapmaeClient::new` to get its own connection, as real robots have.

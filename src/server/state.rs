@@ -16,7 +16,7 @@ use crate::inference::Timings;
 use crate::mapio::DecodeLimits;
 
 /// Facts about the served model, for `/info` and the responses.
-#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
 pub struct ModelInfo {
     pub id: String,
     /// Where it was loaded from.
