@@ -8,8 +8,9 @@ use image::{GrayImage, Rgb, RgbImage};
 
 use super::error::{MapIoError, Result};
 
-/// Fast deflate with the Sub filter: maps are large flat regions, so this compresses nearly as
-/// well as the default level at a fraction of the CPU time, which matters on the request path.
+/// Fast deflate with the Sub filter: maps are large flat regions, which compress well even at
+/// the fastest level, and encoding sits on the request path. (Chosen for speed; the saving
+/// against the default level has not been measured here.)
 fn png_raw(
     data: &[u8],
     width: u32,
