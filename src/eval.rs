@@ -4,8 +4,9 @@
 //!
 //! Per map and scheme: the visible patches are drawn (fixed seed, stream = map index, so every
 //! predictor sees identical masks), the pixels of hidden patches are withheld (set to the
-//! ImageNet mean, never shown), the predictor fills the map, its output is labelled by nearest
-//! class colour and the known pixels are pasted back. Then
+//! ImageNet mean, never shown), the predictor fills the map, its output is labelled by the
+//! predictor's [`LabelRule`] (nearest class colour unless the model ships a fitted
+//! `labels.json`) and the known pixels are pasted back. Then
 //! - mIoU and pixel accuracy over the hidden pixels ("masked") and over the whole map ("full"),
 //!   per map and averaged over maps (see [`LabelScores`] for the absent-class rule), plus the
 //!   masked mIoU of the confusion matrix summed over all maps ("pooled");
@@ -18,7 +19,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::grid::{Class, ClassMap, PatchGrid};
+use crate::grid::{ClassMap, PatchGrid};
+use crate::labels::{FitSample, LabelRule};
 use crate::model::imaging::IMAGENET_MEAN;
 use crate::predictor::{MapPredictor, PredictError, PredictInput};
 use crate::scoring::{self, LabelScores, ScoringError};
@@ -82,11 +84,13 @@ pub fn unit_to_rgb(pixels: &[f32], width: usize, height: usize) -> Result<RgbIma
     Ok(img)
 }
 
-/// Scores one prediction (unit-range (3, H, W)) of `truth` where `known` pixels were shown.
+/// Scores one prediction (unit-range (3, H, W)) of `truth` where `known` pixels were shown,
+/// reading the painted colours with `rule`.
 pub fn score_prediction(
     truth: &ClassMap,
     prediction: &[f32],
     known: &[bool],
+    rule: &LabelRule,
 ) -> Result<MapScores, EvalError> {
     let (w, h) = (truth.width, truth.height);
     if known.len() != w * h || truth.data.len() != w * h {
@@ -107,7 +111,7 @@ pub fn score_prediction(
                 .expect("3 channels");
             labels.push(truth.data[i]);
         } else {
-            labels.push(Class::nearest(p.0));
+            labels.push(rule.classify_rgb(p.0));
         }
     }
     let hidden: Vec<bool> = known.iter().map(|&k| !k).collect();
@@ -198,6 +202,69 @@ pub fn evaluate(
     batch: usize,
     mut progress: impl FnMut(&str, usize),
 ) -> Result<Vec<SchemeRow>, EvalError> {
+    let rule = predictor.labels();
+    let mut scores: Vec<Vec<MapScores>> = vec![Vec::new(); schemes.len()];
+    let hidden = predict_masked(
+        predictor,
+        maps,
+        schemes,
+        seed,
+        batch,
+        |k, map, input, pred| {
+            scores[k].push(score_prediction(map, pred, &input.known, &rule)?);
+            progress(&schemes[k].name(), scores[k].len());
+            Ok(())
+        },
+    )?;
+    let cells = (maps.len() * (predictor.image_size() / predictor.patch_size()).pow(2)) as f64;
+    schemes
+        .iter()
+        .zip(&scores)
+        .zip(&hidden)
+        .map(|((scheme, sc), &h)| summarise(predictor.id(), &scheme.name(), sc, h as f64 / cells))
+        .collect()
+}
+
+/// The hidden pixels of `predictor`'s raw predictions on `maps` under each scheme (group =
+/// scheme index), on the same masks as [`evaluate`]: the input of [`crate::labels::fit`].
+pub fn label_fit_samples(
+    predictor: &dyn MapPredictor,
+    maps: &[ClassMap],
+    schemes: &[MaskScheme],
+    seed: u64,
+    batch: usize,
+) -> Result<Vec<FitSample>, EvalError> {
+    let mut out = Vec::new();
+    predict_masked(
+        predictor,
+        maps,
+        schemes,
+        seed,
+        batch,
+        |k, map, input, pred| {
+            let painted = unit_to_rgb(pred, map.width, map.height)?;
+            let hidden: Vec<bool> = input.known.iter().map(|&k| !k).collect();
+            out.push(
+                FitSample::new(k, &painted, map, &hidden)
+                    .map_err(|e| EvalError::Invalid(e.to_string()))?,
+            );
+            Ok(())
+        },
+    )?;
+    Ok(out)
+}
+
+/// Runs `predictor` on every map under every scheme, `batch` maps at a time, and hands each
+/// (scheme index, map, masked input, prediction) to `visit`. Returns the hidden patch count per
+/// scheme.
+fn predict_masked(
+    predictor: &dyn MapPredictor,
+    maps: &[ClassMap],
+    schemes: &[MaskScheme],
+    seed: u64,
+    batch: usize,
+    mut visit: impl FnMut(usize, &ClassMap, &PredictInput, &[f32]) -> Result<(), EvalError>,
+) -> Result<Vec<usize>, EvalError> {
     let size = predictor.image_size();
     let patch = predictor.patch_size();
     if maps.is_empty() || batch == 0 {
@@ -225,16 +292,13 @@ pub fn evaluate(
         rows: size / patch,
         patch,
     };
-    let mut rows = Vec::new();
-    for scheme in schemes {
-        let name = scheme.name();
-        let mut scores = Vec::with_capacity(maps.len());
-        let mut hidden = 0usize;
+    let mut hidden = vec![0usize; schemes.len()];
+    for (k, scheme) in schemes.iter().enumerate() {
         for (chunk_index, chunk) in maps.chunks(batch).enumerate() {
             let mut inputs = Vec::with_capacity(chunk.len());
             for (j, map) in chunk.iter().enumerate() {
                 let (visible, known) = eval_mask(scheme, &grid, seed, chunk_index * batch + j)?;
-                hidden += grid.len() - visible.len();
+                hidden[k] += grid.len() - visible.len();
                 inputs.push(masked_input(map, visible, known));
             }
             let preds = predictor.predict(&inputs)?;
@@ -247,18 +311,11 @@ pub fn evaluate(
                 )));
             }
             for ((map, input), pred) in chunk.iter().zip(&inputs).zip(&preds) {
-                scores.push(score_prediction(map, pred, &input.known)?);
+                visit(k, map, input, pred)?;
             }
-            progress(&name, scores.len());
         }
-        rows.push(summarise(
-            predictor.id(),
-            &name,
-            &scores,
-            hidden as f64 / (grid.len() * maps.len()) as f64,
-        )?);
     }
-    Ok(rows)
+    Ok(hidden)
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
@@ -382,6 +439,7 @@ pub fn csv(rows: &[SchemeRow]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::grid::Class;
     use crate::predictor::{Baseline, BaselineKind};
 
     /// Left half free, right half occupied, on a 32 px map with 8 px patches.
@@ -454,6 +512,24 @@ mod tests {
         assert!(r.mse > 0.0 && r.ssim < 1.0);
     }
 
+    /// The label fit optimises exactly the evaluation's headline number: its objective under
+    /// nearest-colour labelling equals the mean over schemes of `miou_masked`.
+    #[test]
+    fn label_fit_objective_is_the_evaluation_metric() {
+        let maps = vec![halves(), halves(), halves()];
+        let schemes = [
+            MaskScheme::FovRings { rings: 1 },
+            MaskScheme::Random { ratio: 0.5 },
+        ];
+        let p = Baseline::new(BaselineKind::UnknownAsFree, 32, 8);
+        let rows = evaluate(&p, &maps, &schemes, 5, 2, |_, _| {}).unwrap();
+        let samples = label_fit_samples(&p, &maps, &schemes, 5, 2).unwrap();
+        assert_eq!(samples.len(), 6);
+        let want = rows.iter().map(|r| r.miou_masked).sum::<f64>() / 2.0;
+        let got = crate::labels::objective(&samples, &LabelRule::NEAREST);
+        assert!((want - got).abs() < 1e-12, "{want} vs {got}");
+    }
+
     #[test]
     fn masks_are_identical_for_every_predictor_and_hide_the_pixels() {
         let grid = PatchGrid {
@@ -507,6 +583,8 @@ mod tests {
             |_, _| {}
         )
         .is_err());
-        assert!(score_prediction(&halves(), &[0.0; 5], &vec![true; 1024]).is_err());
+        assert!(
+            score_prediction(&halves(), &[0.0; 5], &vec![true; 1024], &LabelRule::NEAREST).is_err()
+        );
     }
 }

@@ -8,6 +8,7 @@ pub mod engine;
 pub mod eval;
 pub mod grid;
 pub mod inference;
+pub mod labels;
 pub mod mapio;
 pub mod model;
 pub mod planning;

@@ -6,6 +6,7 @@
 //! quantisation.
 
 use crate::grid::Class;
+use crate::labels::LabelRule;
 use crate::model::{imaging, Mae, ModelError};
 use candle_core::Tensor;
 
@@ -43,6 +44,11 @@ pub trait MapPredictor: Send + Sync {
     fn patch_size(&self) -> usize;
     /// Whether this is a learned model (false for the baselines).
     fn is_learned(&self) -> bool;
+    /// How this predictor's painted colours are read as classes. The baselines paint exact
+    /// class colours, so nearest-colour labelling is theirs.
+    fn labels(&self) -> LabelRule {
+        LabelRule::NEAREST
+    }
     /// Unit-range (3, size, size) predictions for every pixel of each input, in input order.
     fn predict(&self, batch: &[PredictInput]) -> Result<Vec<Vec<f32>>, PredictError>;
 }
@@ -63,6 +69,7 @@ fn check(batch: &[PredictInput], size: usize) -> Result<(), PredictError> {
 pub struct MaePredictor {
     model: Mae,
     id: String,
+    labels: LabelRule,
 }
 
 impl MaePredictor {
@@ -70,7 +77,14 @@ impl MaePredictor {
         MaePredictor {
             model,
             id: id.into(),
+            labels: LabelRule::NEAREST,
         }
+    }
+
+    /// Reads this model's colours with `labels` (usually the model directory's `labels.json`).
+    pub fn with_labels(mut self, labels: LabelRule) -> Self {
+        self.labels = labels;
+        self
     }
 
     pub fn model(&self) -> &Mae {
@@ -90,6 +104,9 @@ impl MapPredictor for MaePredictor {
     }
     fn is_learned(&self) -> bool {
         true
+    }
+    fn labels(&self) -> LabelRule {
+        self.labels
     }
 
     fn predict(&self, batch: &[PredictInput]) -> Result<Vec<Vec<f32>>, PredictError> {

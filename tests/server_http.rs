@@ -476,3 +476,58 @@ async fn semantic_and_binary_modalities_snap_predictions_to_their_labels() {
         "a one-colour palette must label everything with it"
     );
 }
+
+/// A model directory's `labels.json` is reported by `/info` and decides every class map the
+/// service returns; a broken one stops the server from starting instead of being ignored.
+#[tokio::test]
+async fn a_shipped_label_rule_labels_the_served_maps() {
+    let dir = tempfile::tempdir().unwrap();
+    mapmae::model::weights::write_random_checkpoint(dir.path(), &tiny_config(), 42).unwrap();
+    let bias = [0.0f32, 0.9, -0.5];
+    let rule = mapmae::labels::LabelRule { bias };
+    let file = mapmae::labels::LabelFile {
+        rule,
+        fitted_on: "test".into(),
+        score: None,
+        score_nearest: None,
+    };
+    std::fs::write(
+        dir.path().join(mapmae::labels::FILE_NAME),
+        serde_json::to_string(&file).unwrap(),
+    )
+    .unwrap();
+    let mut cfg = config();
+    cfg.model = Some(dir.path().display().to_string());
+    let (app, _) = app_with(cfg).await;
+    let (s, _, b) = send(&app, get("/info")).await;
+    assert_eq!(s, StatusCode::OK);
+    let info: serde_json::Value = serde_json::from_slice(&b).unwrap();
+    let got: Vec<f64> = info["model"]["label_bias"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(got, bias.map(|b| b as f64).to_vec());
+
+    let map = floor_map().to_rgb();
+    let body = json!({"image": b64(&png(&map)), "mask": {"mode": "fov_rings", "rings": 3}});
+    let (s, _, b) = send(&app, post_json("/v1/inpaint", &body)).await;
+    assert_eq!(s, StatusCode::OK, "{}", String::from_utf8_lossy(&b));
+    let v: serde_json::Value = serde_json::from_slice(&b).unwrap();
+    let comp = decode_png(v["composite_png"].as_str().unwrap());
+    let labels = decode_png(v["labels_png"].as_str().unwrap());
+    let expect = rule.classify(&comp).to_rgb();
+    assert_eq!(labels, expect, "labels_png is not the shipped rule applied");
+    let nearest = ClassMap::from_rgb_nearest(&comp).to_rgb();
+    assert_ne!(
+        expect, nearest,
+        "the test rule should relabel some of this random model's colours"
+    );
+
+    std::fs::write(dir.path().join(mapmae::labels::FILE_NAME), "{\"rule\": 3}").unwrap();
+    let err = mapmae::server::load_predictor(Some(&dir.path().display().to_string()))
+        .err()
+        .expect("a broken labels.json must refuse to load");
+    assert!(err.to_string().contains("labels.json"), "{err}");
+}

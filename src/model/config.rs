@@ -81,8 +81,8 @@ impl MaeConfig {
         }
     }
 
-    /// The small map model the project ships: the size of the serving comparison in issue 3
-    /// (encoder 192 wide, 6 layers, 3 heads; decoder 128 wide, 2 layers), fast on a laptop CPU.
+    /// The size of the serving comparison in issue 3 (encoder 192 wide, 6 layers, 3 heads;
+    /// decoder 128 wide, 2 layers), and of the first shipped map model.
     pub fn small_map() -> Self {
         MaeConfig {
             hidden_size: 192,
@@ -93,6 +93,26 @@ impl MaeConfig {
             decoder_num_hidden_layers: 2,
             decoder_num_attention_heads: 4,
             decoder_intermediate_size: 512,
+            ..Self::vit_base()
+        }
+    }
+
+    /// The shipped default (`weights/mapmae-small`): encoder 128 wide, 4 layers, 2 heads;
+    /// decoder 96 wide, 2 layers, 3 heads; 1.25 M parameters. Why this size: it is the
+    /// largest candidate whose batch-1 forward with all 196 patches visible stays under
+    /// 20 ms on 2 cores, and at a fixed 90-minute CPU training budget it sees 3x the
+    /// samples of [`MaeConfig::small_map`], which the first shipped model showed to be
+    /// under-trained rather than short of capacity.
+    pub fn compact_map() -> Self {
+        MaeConfig {
+            hidden_size: 128,
+            num_hidden_layers: 4,
+            num_attention_heads: 2,
+            intermediate_size: 512,
+            decoder_hidden_size: 96,
+            decoder_num_hidden_layers: 2,
+            decoder_num_attention_heads: 3,
+            decoder_intermediate_size: 384,
             ..Self::vit_base()
         }
     }

@@ -353,6 +353,20 @@ impl Mae {
         logits: &Tensor,
         visible: &[Vec<usize>],
     ) -> Result<Tensor> {
+        self.loss_weighted(pixel_values, logits, visible, None)
+    }
+
+    /// [`Mae::loss`] with a weight per target pixel, (B, C, H, W) like `pixel_values`: the
+    /// weighted mean of the squared error over the masked patches' pixels. With all weights
+    /// 1 it is the plain MAE loss. Why: on maps the thin walls are a few percent of the
+    /// pixels, so the unweighted mean lets a model blur them away at almost no cost.
+    pub fn loss_weighted(
+        &self,
+        pixel_values: &Tensor,
+        logits: &Tensor,
+        visible: &[Vec<usize>],
+        pixel_weights: Option<&Tensor>,
+    ) -> Result<Tensor> {
         let target = super::imaging::patchify(pixel_values, self.cfg.patch_size)?;
         let target = if self.cfg.norm_pix_loss {
             let mean = target.mean_keepdim(candle_core::D::Minus1)?;
@@ -383,8 +397,27 @@ impl Mae {
             ));
         }
         let mask = Tensor::from_vec(mask, (visible.len(), l), &self.device)?;
-        let per_patch = (logits - target)?.sqr()?.mean(candle_core::D::Minus1)?;
-        Ok(((per_patch * mask)?.sum_all()? / masked as f64)?)
+        let sq = (logits - target)?.sqr()?;
+        match pixel_weights {
+            None => {
+                let per_patch = sq.mean(candle_core::D::Minus1)?;
+                Ok(((per_patch * mask)?.sum_all()? / masked as f64)?)
+            }
+            Some(w) => {
+                if w.dims() != pixel_values.dims() {
+                    return Err(ModelError::Invalid(format!(
+                        "pixel weights have shape {:?}, the pixels {:?}",
+                        w.dims(),
+                        pixel_values.dims()
+                    )));
+                }
+                let w = super::imaging::patchify(w, self.cfg.patch_size)?;
+                let num = (sq * &w)?.sum(candle_core::D::Minus1)?;
+                let den = w.sum(candle_core::D::Minus1)?;
+                let den = (den * &mask)?.sum_all()?;
+                Ok((num * mask)?.sum_all()?.broadcast_div(&den)?)
+            }
+        }
     }
 }
 

@@ -96,6 +96,7 @@ pub fn load_predictor(
                 untrained: false,
                 config: None,
                 parameters: None,
+                label_bias: [0.0; 3],
             },
         )
     };
@@ -120,6 +121,8 @@ pub fn load_predictor(
         source,
     })?;
     let cfg = mae.config().clone();
+    let labels =
+        crate::labels::LabelRule::load_dir(&dir).map_err(|e| StartError::Config(e.to_string()))?;
     let id = dir
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
@@ -141,8 +144,12 @@ pub fn load_predictor(
         untrained,
         parameters: Some(cfg.parameter_count()),
         config: Some(cfg),
+        label_bias: labels.bias,
     };
-    Ok((Arc::new(MaePredictor::new(mae, id)), info))
+    Ok((
+        Arc::new(MaePredictor::new(mae, id).with_labels(labels)),
+        info,
+    ))
 }
 
 /// A `--model` that is neither a directory nor a baseline but looks like `owner/name` is

@@ -31,6 +31,19 @@ pub struct ModelInfo {
     #[schema(value_type = Option<Object>)]
     pub config: Option<crate::model::MaeConfig>,
     pub parameters: Option<usize>,
+    /// Offsets of the colour-to-class rule (free, occupied, outside) fitted for this model
+    /// (`labels.json`, see `mapmae::labels`); all zero is nearest-colour labelling. Every
+    /// class map the service returns is labelled with it.
+    #[serde(default)]
+    pub label_bias: [f32; 3],
+}
+
+impl ModelInfo {
+    pub fn label_rule(&self) -> crate::labels::LabelRule {
+        crate::labels::LabelRule {
+            bias: self.label_bias,
+        }
+    }
 }
 
 pub struct AppState {

@@ -37,6 +37,14 @@ pub struct TrainConfig {
     /// The `lr` field is overwritten by the schedule at every step.
     pub adamw: AdamWConfig,
     pub masks: MaskMix,
+    /// Loss weight of pixels whose target is occupied (walls), others weigh 1: see
+    /// [`Mae::loss_weighted`]. Checkpoints from before the field resume with 1, the plain loss.
+    #[serde(default = "unit_weight")]
+    pub occupied_weight: f32,
+}
+
+fn unit_weight() -> f32 {
+    1.0
 }
 
 impl TrainConfig {
@@ -57,6 +65,7 @@ impl TrainConfig {
             },
             adamw: AdamWConfig::default(),
             masks: MaskMix::default(),
+            occupied_weight: 1.0,
         }
     }
 
@@ -67,6 +76,12 @@ impl TrainConfig {
         }
         self.schedule.validate()?;
         self.adamw.validate()?;
+        if !(self.occupied_weight.is_finite() && self.occupied_weight > 0.0) {
+            return Err(TrainError::Invalid(format!(
+                "occupied weight must be a positive number, not {}",
+                self.occupied_weight
+            )));
+        }
         self.masks.validate()
     }
 }
@@ -322,7 +337,24 @@ impl Trainer {
     pub fn loss_on(&self, x: &Tensor, visible: &[Vec<usize>]) -> Result<f32> {
         let model = self.model(Mode::Inference)?;
         let logits = model.forward(x, visible)?;
-        Ok(model.loss(x, &logits, visible)?.to_scalar::<f32>()?)
+        Ok(self
+            .objective(&model, x, &logits, visible)?
+            .to_scalar::<f32>()?)
+    }
+
+    /// The run's objective: the MAE loss, wall-weighted when `occupied_weight` is not 1.
+    fn objective(
+        &self,
+        model: &Mae,
+        x: &Tensor,
+        logits: &Tensor,
+        visible: &[Vec<usize>],
+    ) -> Result<Tensor> {
+        if self.cfg.occupied_weight == 1.0 {
+            return Ok(model.loss(x, logits, visible)?);
+        }
+        let w = occupied_weights(x, self.cfg.occupied_weight)?;
+        Ok(model.loss_weighted(x, logits, visible, Some(&w))?)
     }
 
     /// One update on the batch of the current step.
@@ -331,7 +363,7 @@ impl Trainer {
         let (x, visible) = self.batch(self.step)?;
         let model = self.model(Mode::Training)?;
         let logits = model.forward(&x, &visible)?;
-        let loss = model.loss(&x, &logits, &visible)?;
+        let loss = self.objective(&model, &x, &logits, &visible)?;
         let value = loss.to_scalar::<f32>()?;
         if !value.is_finite() {
             return Err(TrainError::Diverged {
@@ -395,6 +427,15 @@ impl Trainer {
         }
         Ok(())
     }
+}
+
+/// Per-pixel loss weights for normalised 3-class maps (B, 3, H, W): `weight` where the target
+/// is occupied, 1 elsewhere. Occupied (255, 0, 0) is the only class colour with a red channel
+/// above the ImageNet mean, so a positive normalised red value identifies it.
+pub fn occupied_weights(x: &Tensor, weight: f32) -> Result<Tensor> {
+    let occ = x.narrow(1, 0, 1)?.gt(0f64)?.to_dtype(DType::F32)?;
+    let w = ((occ * (weight as f64 - 1.0))? + 1.0)?;
+    Ok(w.broadcast_as(x.dims())?.contiguous()?)
 }
 
 fn sibling(dir: &Path, suffix: &str) -> PathBuf {

@@ -1,5 +1,9 @@
 //! Scores predictors — a model directory, `nearest`, `unknown-as-free` — on the validation
 //! split, per masking scheme, and prints one Markdown table (also written as CSV).
+//!
+//! `--fit-labels` instead fits a model's colour-to-class rule (`mapmae::labels`) on maps of
+//! the *training* split and writes it into the model directory as `labels.json`, which the
+//! evaluation and the server then use. The validation split is never looked at for the fit.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -11,6 +15,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use mapmae::dataset::{Dataset, LicenceFilter, LoadOptions, Source, Split};
 use mapmae::eval::{self, default_schemes};
 use mapmae::grid::{MAP_SIZE, PATCH};
+use mapmae::labels::{self, LabelFile, LabelRule};
 use mapmae::model::Mae;
 use mapmae::predictor::{Baseline, BaselineKind, MaePredictor, MapPredictor};
 
@@ -43,6 +48,16 @@ struct Args {
     /// Also write the Markdown table here.
     #[arg(long)]
     markdown: Option<PathBuf>,
+    /// Fit the (single) model predictor's label rule on the training split and write
+    /// `labels.json` into its directory, instead of evaluating.
+    #[arg(long)]
+    fit_labels: bool,
+    /// Training maps used by --fit-labels, spread evenly over the load order (all sources).
+    #[arg(long, default_value_t = 240)]
+    fit_maps: usize,
+    /// Grid points per offset axis in --fit-labels (a finer pass follows around the best).
+    #[arg(long, default_value_t = 13)]
+    fit_steps: usize,
 }
 
 fn source_of(name: &str) -> Result<Source> {
@@ -56,6 +71,11 @@ fn source_of(name: &str) -> Result<Source> {
 }
 
 fn predictor(spec: &str, device: &Device) -> Result<Box<dyn MapPredictor>> {
+    predictor_with(spec, device, true)
+}
+
+/// `fitted`: read the model directory's `labels.json` (off when fitting a new one).
+fn predictor_with(spec: &str, device: &Device, fitted: bool) -> Result<Box<dyn MapPredictor>> {
     Ok(match spec {
         "nearest" => Box::new(Baseline::new(BaselineKind::Nearest, MAP_SIZE, PATCH)),
         "unknown-as-free" => Box::new(Baseline::new(BaselineKind::UnknownAsFree, MAP_SIZE, PATCH)),
@@ -67,7 +87,12 @@ fn predictor(spec: &str, device: &Device) -> Result<Box<dyn MapPredictor>> {
                 .file_name()
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_else(|| dir.to_string());
-            Box::new(MaePredictor::new(model, id))
+            let labels = if fitted {
+                LabelRule::load_dir(&path)?
+            } else {
+                LabelRule::NEAREST
+            };
+            Box::new(MaePredictor::new(model, id).with_labels(labels))
         }
     })
 }
@@ -80,12 +105,16 @@ fn main() -> Result<()> {
         "any" => LicenceFilter::Any,
         other => bail!("--licences takes `permissive` or `any`, not `{other}`"),
     };
+    let sources = args
+        .sources
+        .iter()
+        .map(|s| source_of(s.trim()))
+        .collect::<Result<Vec<_>>>()?;
+    if args.fit_labels {
+        return fit_labels(&args, sources, licences, &device);
+    }
     let opts = LoadOptions {
-        sources: args
-            .sources
-            .iter()
-            .map(|s| source_of(s.trim()))
-            .collect::<Result<_>>()?,
+        sources,
         licences,
         limit: args.limit,
         ..LoadOptions::validation()
@@ -143,5 +172,65 @@ fn main() -> Result<()> {
         std::fs::write(md, &table).with_context(|| format!("writing {}", md.display()))?;
     }
     eprintln!("wrote {}", args.csv.display());
+    Ok(())
+}
+
+fn fit_labels(
+    args: &Args,
+    sources: Vec<Source>,
+    licences: LicenceFilter,
+    device: &Device,
+) -> Result<()> {
+    let [spec] = args.predictors.as_slice() else {
+        bail!("--fit-labels takes exactly one --predictor, a model directory");
+    };
+    if spec == "nearest" || spec == "unknown-as-free" {
+        bail!("--fit-labels fits a model directory's rule; the baselines paint exact colours");
+    }
+    let opts = LoadOptions {
+        sources,
+        licences,
+        ..LoadOptions::train()
+    };
+    let all = Dataset::load(&args.data_root, &opts)
+        .with_context(|| format!("loading training maps from {}", args.data_root.display()))?;
+    if let Some(s) = all.iter().find(|s| s.split() != Split::Train) {
+        bail!("loader returned validation map {}", s.id);
+    }
+    let n = args.fit_maps.clamp(1, all.len().max(1));
+    let stride = all.len() as f64 / n as f64;
+    let maps: Vec<_> = (0..n)
+        .map(|i| all[(i as f64 * stride) as usize].map.clone())
+        .collect();
+    eprintln!("fitting on {} of {} training maps", maps.len(), all.len());
+    let p = predictor_with(spec, device, false)?;
+    let schemes = default_schemes();
+    let samples = eval::label_fit_samples(p.as_ref(), &maps, &schemes, args.seed, args.batch)?;
+    let plain = labels::objective(&samples, &LabelRule::NEAREST);
+    let (rule, score) = labels::fit(&samples, args.fit_steps)?;
+    let file =
+        LabelFile {
+            rule,
+            fitted_on: format!(
+            "{} training-split maps (every {:.2}th of {}, sources {:?}), masks {} with seed {}; \
+             objective: mean over the schemes of the per-map masked mIoU",
+            maps.len(),
+            stride,
+            all.len(),
+            args.sources,
+            schemes.iter().map(|s| s.name()).collect::<Vec<_>>().join(", "),
+            args.seed
+        ),
+            score: Some(score),
+            score_nearest: Some(plain),
+        };
+    let path = PathBuf::from(spec).join(labels::FILE_NAME);
+    std::fs::write(&path, serde_json::to_string_pretty(&file)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
+    println!(
+        "label rule {:?}: objective {score:.4} (nearest colour {plain:.4}); wrote {}",
+        rule.bias,
+        path.display()
+    );
     Ok(())
 }

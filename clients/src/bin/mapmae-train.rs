@@ -20,7 +20,9 @@ use mapmae::train::{find_checkpoint, Generator, LossLog, Start, TrainConfig, Tra
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Preset {
-    /// 192 wide, 6 layers, 3 heads; decoder 128, 2 layers, 4 heads (the shipped default).
+    /// 128 wide, 4 layers, 2 heads; decoder 96, 2 layers, 3 heads (the shipped default).
+    CompactMap,
+    /// 192 wide, 6 layers, 3 heads; decoder 128, 2 layers, 4 heads (the first shipped model).
     SmallMap,
     /// 32 px, 8 px patches: seconds per hundred steps, for smoke tests.
     TinyTest,
@@ -41,7 +43,7 @@ struct Args {
     #[arg(long)]
     fresh: bool,
     /// Architecture when training from scratch.
-    #[arg(long, value_enum, default_value = "small-map")]
+    #[arg(long, value_enum, default_value = "compact-map")]
     preset: Preset,
     /// Fine-tune from this checkpoint directory (config.json + model.safetensors, e.g. a local
     /// copy of facebook/vit-mae-base) instead of starting from scratch.
@@ -86,6 +88,10 @@ struct Args {
     /// Disable the random flips and quarter turns.
     #[arg(long)]
     no_augment: bool,
+    /// Loss weight of pixels whose target is a wall (occupied); others weigh 1. Above 1 it
+    /// keeps the thin walls from being averaged away by the MSE.
+    #[arg(long, default_value_t = 1.0)]
+    occupied_weight: f32,
     /// Relative weights of random 75 % masks, FoV rings (1-3) and footprint unions.
     #[arg(long, value_delimiter = ',', default_value = "1,1,1")]
     mask_weights: Vec<f64>,
@@ -175,6 +181,7 @@ fn training_data(args: &Args, size: usize) -> Result<TrainData> {
 
 fn config(args: &Args) -> Result<TrainConfig> {
     let model = match args.preset {
+        Preset::CompactMap => MaeConfig::compact_map(),
         Preset::SmallMap => MaeConfig::small_map(),
         Preset::TinyTest => MaeConfig::tiny_test(),
         Preset::VitBase => MaeConfig::vit_base(),
@@ -197,6 +204,7 @@ fn config(args: &Args) -> Result<TrainConfig> {
         cfg.schedule.warmup_steps = (c / 20).max(1).min(args.steps);
     }
     cfg.adamw.weight_decay = args.weight_decay;
+    cfg.occupied_weight = args.occupied_weight;
     match args.mask_weights.as_slice() {
         [r, f, p] => {
             cfg.masks.random_weight = *r;

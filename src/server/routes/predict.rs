@@ -7,7 +7,6 @@ use axum::Json;
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
-use crate::grid::ClassMap;
 use crate::inference::{self, InferenceError, Timings, UncertaintyParams};
 use crate::mapio::framing::Framing;
 use crate::mapio::{
@@ -238,6 +237,11 @@ pub async fn inpaint(
         let out = inference::inpaint(&s.engine, &loaded.prepared).await?;
         let palette = loaded.map.decoded.palette.clone();
         let labels = match &palette {
+            // The 3-class maps are read with the model's fitted rule, like every class map
+            // the service returns; other palettes by nearest colour.
+            Some(_) if loaded.map.decoded.modality == Modality::Occupancy => {
+                Some(s.model.label_rule().classify(&out.composite).to_rgb())
+            }
             Some(p) => {
                 let l = mapio::to_labels(&out.composite, p);
                 Some(mapio::labels_to_rgb(
@@ -267,7 +271,7 @@ pub async fn inpaint(
         }
         let grid = match &loaded.map.grid {
             Some(_) => {
-                let classes = ClassMap::from_rgb_nearest(&out.composite);
+                let classes = s.model.label_rule().classify(&out.composite);
                 grid_answer(&loaded.map, &classes, &loaded.prepared.input.known)?
             }
             None => None,
@@ -402,7 +406,7 @@ pub async fn occupancy(State(st): State<SharedState>, body: Body) -> Response {
         }
         let loaded = load(&s, &req, None)?;
         let out = inference::inpaint(&s.engine, &loaded.prepared).await?;
-        let classes = ClassMap::from_rgb_nearest(&out.composite);
+        let classes = s.model.label_rule().classify(&out.composite);
         let answer = grid_answer(&loaded.map, &classes, &loaded.prepared.input.known)?
             .ok_or_else(|| ApiError::Validation("give `occupancy_grid` or `map_server`".into()))?;
         if bare_grid {

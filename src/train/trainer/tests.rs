@@ -326,3 +326,76 @@ fn resume_may_change_only_the_future_schedule() {
         .expect("must refuse");
     assert!(err.to_string().contains("already made"), "{err}");
 }
+
+/// The wall-weighted objective: weight 1 is the plain MAE loss, and a larger weight is the
+/// weighted mean computed by hand (occupied pixels found from the normalised red channel).
+#[test]
+fn occupied_weight_reweights_only_wall_pixels() {
+    let dev = Device::Cpu;
+    let t = Trainer::new(tiny_config(5), &Start::Scratch, tiny_data(false), &dev).unwrap();
+    let (x, vis) = t.batch(3).unwrap();
+    let model = t.model(Mode::Inference).unwrap();
+    let logits = model.forward(&x, &vis).unwrap();
+    let plain = model
+        .loss(&x, &logits, &vis)
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    let ones = occupied_weights(&x, 1.0).unwrap();
+    let same = model
+        .loss_weighted(&x, &logits, &vis, Some(&ones))
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    assert!((plain - same).abs() < 1e-5 * plain, "{plain} vs {same}");
+
+    let w = occupied_weights(&x, 4.0).unwrap();
+    let weighted = model
+        .loss_weighted(&x, &logits, &vis, Some(&w))
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    // By hand, pixel by pixel over the masked patches.
+    let cfg = &t.config().model;
+    let (p, g, s) = (cfg.patch_size, cfg.grid(), cfg.image_size);
+    let img = crate::model::imaging::unpatchify(&logits, p, g, 3).unwrap();
+    let xs: Vec<f32> = x.flatten_all().unwrap().to_vec1().unwrap();
+    let ys: Vec<f32> = img.flatten_all().unwrap().to_vec1().unwrap();
+    let (mut num, mut den, mut walls) = (0f64, 0f64, 0usize);
+    for (b, set) in vis.iter().enumerate() {
+        for py in 0..g {
+            for px in 0..g {
+                if set.contains(&(py * g + px)) {
+                    continue;
+                }
+                for yy in py * p..(py + 1) * p {
+                    for xx in px * p..(px + 1) * p {
+                        let at = |c: usize| ((b * 3 + c) * s + yy) * s + xx;
+                        let wall = xs[at(0)] > 0.0;
+                        walls += wall as usize;
+                        let wt = if wall { 4.0 } else { 1.0 };
+                        for c in 0..3 {
+                            let d = (ys[at(c)] - xs[at(c)]) as f64;
+                            num += wt * d * d;
+                            den += wt;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(walls > 0, "the batch has no hidden wall pixels");
+    let expect = (num / den) as f32;
+    assert!(
+        (weighted - expect).abs() < 1e-4 * expect,
+        "{weighted} vs {expect}"
+    );
+    assert!(
+        (weighted - plain).abs() > 1e-3 * plain,
+        "weighting changed nothing"
+    );
+
+    let mut cfg = tiny_config(5);
+    cfg.occupied_weight = 0.0;
+    assert!(cfg.validate().is_err());
+}
