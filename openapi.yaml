@@ -908,6 +908,15 @@ components:
           - 'null'
         id:
           type: string
+        label_bias:
+          type: array
+          items:
+            type: number
+            format: float
+          description: |-
+            Offsets of the colour-to-class rule (free, occupied, outside) fitted for this model
+            (`labels.json`, see `mapmae::labels`); all zero is nearest-colour labelling. Every
+            class map the service returns is labelled with it.
         learned:
           type: boolean
         licence:

@@ -508,7 +508,10 @@ async fn a_shipped_label_rule_labels_the_served_maps() {
         .iter()
         .map(|v| v.as_f64().unwrap())
         .collect();
-    assert_eq!(got, bias.map(|b| b as f64).to_vec());
+    assert_eq!(got.len(), 3);
+    for (g, b) in got.iter().zip(bias) {
+        assert!((g - b as f64).abs() < 1e-6, "{got:?} vs {bias:?}");
+    }
 
     let map = floor_map().to_rgb();
     let body = json!({"image": b64(&png(&map)), "mask": {"mode": "fov_rings", "rings": 3}});
