@@ -262,6 +262,18 @@ pub fn decode_rgb(
     Ok(img)
 }
 
+/// The classes the server assigned in an inpaint reply: its `labels_png` (labelled with the
+/// served model's fitted rule) when present, else the composite by nearest class colour.
+pub fn reply_classes(
+    reply: &crate::api::InpaintReply,
+    width: usize,
+    height: usize,
+    endpoint: &'static str,
+) -> Result<ClassMap, StudyError> {
+    let png = reply.labels_png.as_deref().unwrap_or(&reply.composite_png);
+    decode_classes(png, width, height, endpoint)
+}
+
 /// Decodes a class-colour PNG of a reply into classes (nearest class colour).
 pub fn decode_classes(
     b64: &str,

@@ -24,8 +24,8 @@ use mapmae::scoring::{image_scores, label_scores, patch_region, summarize};
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    decode_rgb, markdown_table, masked_request, mean_std, progress, spread, write_text, ResultsCsv,
-    RunRow,
+    decode_rgb, markdown_table, masked_request, mean_std, progress, reply_classes, spread,
+    write_text, ResultsCsv, RunRow,
 };
 use super::plan_api;
 use super::plot::{save_png, Canvas, BLACK, GREY, WHITE};
@@ -117,11 +117,13 @@ pub fn masked_region(rings: usize) -> Result<Vec<bool>, StudyError> {
     )?)
 }
 
-/// Scores a composite against the truth (see the module docs for every metric).
+/// Scores a served answer against the truth (see the module docs for every metric): `labels`
+/// for the class metrics, the `composite` image for the pixel metrics.
 pub fn score(
     map_id: &str,
     truth: &ClassMap,
     composite: &RgbImage,
+    labels: &ClassMap,
     rings: usize,
 ) -> Result<FovRow, StudyError> {
     let region = masked_region(rings)?;
@@ -131,10 +133,9 @@ pub fn score(
             truth.width, truth.height
         )));
     }
-    let labels = ClassMap::from_rgb_nearest(composite);
     let truth_rgb = truth.to_rgb();
-    let lm = label_scores(&labels, truth, Some(&region))?;
-    let lw = label_scores(&labels, truth, None)?;
+    let lm = label_scores(labels, truth, Some(&region))?;
+    let lw = label_scores(labels, truth, None)?;
     let im = image_scores(composite, &truth_rgb, Some(&region))?;
     let iw = image_scores(composite, &truth_rgb, None)?;
     Ok(FovRow {
@@ -155,19 +156,19 @@ pub fn score(
     })
 }
 
+/// The served composite and the classes the server gave it.
 async fn composite_for(
     client: &MapmaeClient,
     truth: &ClassMap,
     rings: usize,
-) -> Result<RgbImage, StudyError> {
+) -> Result<(RgbImage, ClassMap), StudyError> {
     let req = masked_request(truth, MaskSpec::FovRings { rings })?;
     let reply = plan_api::inpaint(client, &req).await?;
-    decode_rgb(
-        &reply.composite_png,
-        truth.width,
-        truth.height,
-        "/v1/inpaint",
-    )
+    let (w, h) = (truth.width, truth.height);
+    Ok((
+        decode_rgb(&reply.composite_png, w, h, "/v1/inpaint")?,
+        reply_classes(&reply, w, h, "/v1/inpaint")?,
+    ))
 }
 
 /// Per-ring means over the maps of the selection.
@@ -381,8 +382,8 @@ pub async fn run(
     for (m, k) in &plan {
         let key = format!("{}|{k}", m.id);
         if !csv.contains(&key) {
-            let composite = composite_for(client, &m.map, *k).await?;
-            csv.append(score(&m.id, &m.map, &composite, *k)?)?;
+            let (composite, labels) = composite_for(client, &m.map, *k).await?;
+            csv.append(score(&m.id, &m.map, &composite, &labels, *k)?)?;
             ran += 1;
         }
         pb.inc(1);
@@ -401,7 +402,7 @@ pub async fn run(
     for &k in &cfg.rings {
         let mut samples = Vec::new();
         for m in &shown {
-            samples.push((m, composite_for(client, &m.map, k).await?));
+            samples.push((m, composite_for(client, &m.map, k).await?.0));
         }
         if samples.is_empty() {
             continue;
@@ -458,7 +459,7 @@ mod tests {
     #[test]
     fn a_perfect_composite_scores_perfectly_and_a_wrong_ring_only_hurts_the_ring() {
         let truth = rooms();
-        let perfect = score("m", &truth, &truth.to_rgb(), 2).unwrap();
+        let perfect = score("m", &truth, &truth.to_rgb(), &truth, 2).unwrap();
         assert_eq!(perfect.miou_masked, 1.0);
         assert_eq!(perfect.acc_whole, 1.0);
         assert_eq!(perfect.mse_whole, 0.0);
@@ -472,7 +473,7 @@ mod tests {
                 p.0 = Class::Free.rgb();
             }
         }
-        let r = score("m", &truth, &wrong, 2).unwrap();
+        let r = score("m", &truth, &wrong, &ClassMap::from_rgb_nearest(&wrong), 2).unwrap();
         assert!(r.acc_masked < 0.9, "{r:?}");
         assert!(r.acc_whole > r.acc_masked);
         assert!(r.miou_whole > r.miou_masked);
@@ -487,7 +488,8 @@ mod tests {
             .filter(|(c, &m)| m && **c == Class::Free)
             .count();
         assert!((r.acc_masked - ring_free as f64 / (96.0 * 256.0)).abs() < 1e-12);
-        assert!(score("m", &ClassMap::filled(8, 8, Class::Free), &wrong, 2).is_err());
+        let small = ClassMap::filled(8, 8, Class::Free);
+        assert!(score("m", &small, &wrong, &small, 2).is_err());
     }
 
     #[test]
@@ -495,7 +497,7 @@ mod tests {
         let truth = rooms();
         let rows: Vec<FovRow> = [1, 2, 3]
             .iter()
-            .map(|&k| score("m", &truth, &truth.to_rgb(), k).unwrap())
+            .map(|&k| score("m", &truth, &truth.to_rgb(), &truth, k).unwrap())
             .collect();
         let md = markdown(&rows, &[1, 2, 3]);
         assert!(md.contains("| 1.17x (1 ring) | 1 | 1.000 ± 0.000"), "{md}");

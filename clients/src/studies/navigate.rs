@@ -40,8 +40,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    cells_from_field, cells_to_field, decode_rgb, derive_seed, free_connectivity, known_request,
-    largest_free_region, markdown_table, mean_std, progress, write_text, ResultsCsv, RunRow,
+    cells_from_field, cells_to_field, derive_seed, free_connectivity, known_request,
+    largest_free_region, markdown_table, mean_std, progress, reply_classes, write_text, ResultsCsv,
+    RunRow,
 };
 use super::plan_api::{self, NavigateBody};
 use super::plot::{save_png, Canvas, BLACK, WHITE};
@@ -603,14 +604,8 @@ pub async fn run(
         let mut known = KnownMap::unknown(m.map.width, m.map.height);
         sense(&m.map, &mut known, pair.start, cfg.footprint)?;
         let reply = plan_api::inpaint(client, &known_request(&known)?).await?;
-        // The classes the planner reads (nearest class colour of the composite).
-        let pred = ClassMap::from_rgb_nearest(&decode_rgb(
-            &reply.composite_png,
-            m.map.width,
-            m.map.height,
-            "/v1/inpaint",
-        )?)
-        .to_rgb();
+        // The classes the planner reads: the server's labels of its prediction.
+        let pred = reply_classes(&reply, m.map.width, m.map.height, "/v1/inpaint")?.to_rgb();
         examples.push((m.map.clone(), pred, known.known.clone(), p, n));
     }
     let mut figures = Vec::new();
