@@ -202,64 +202,43 @@ impl PngQuery {
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
-pub struct TimingsMs {
-    pub queue: f64,
-    pub inference: f64,
-}
+/// The server's own reply types, so client and server cannot drift apart.
+pub use mapmae::server::payload::GridAnswer;
+pub use mapmae::server::routes::predict::{
+    InpaintResponse, MaskReport, TimingsMs, UncertaintyResponse,
+};
 
-/// What the service did with the map: effective patch mask per frame, framing, known pixels.
-#[derive(Debug, Clone, Deserialize)]
-pub struct MaskReport {
-    pub frames: Vec<EffectiveMask>,
-    pub framing: Framing,
-    pub known_pixels: usize,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-pub struct GridAnswer {
-    pub occupancy_grid: Option<OccupancyGrid>,
-    pub map_server: Option<MapServerPayload>,
-}
-
+/// A `/v1/inpaint` answer: the server's [`InpaintResponse`] (fields reachable through `Deref`)
+/// plus the timing headers it came with.
 #[derive(Debug, Clone, Deserialize)]
 pub struct InpaintReply {
-    pub model: String,
-    pub modality: Modality,
-    pub width: usize,
-    pub height: usize,
-    /// Base64 PNG: the prediction with every known pixel pasted back.
-    pub composite_png: String,
-    /// Base64 PNG: the raw model output.
-    pub prediction_png: String,
-    pub labels_png: Option<String>,
-    pub palette: Option<Vec<String>>,
-    pub mask: MaskReport,
-    pub grid: Option<GridAnswer>,
-    pub timings_ms: TimingsMs,
+    #[serde(flatten)]
+    pub body: InpaintResponse,
     #[serde(skip)]
     pub server_timing: ServerTiming,
 }
 
+impl std::ops::Deref for InpaintReply {
+    type Target = InpaintResponse;
+    fn deref(&self) -> &InpaintResponse {
+        &self.body
+    }
+}
+
+/// A `/v1/uncertainty` answer: the server's [`UncertaintyResponse`] plus its timing headers.
 #[derive(Debug, Clone, Deserialize)]
 pub struct UncertaintyReply {
-    pub model: String,
-    pub width: usize,
-    pub height: usize,
-    pub n: usize,
-    pub sigma: f32,
-    pub seed: u64,
-    /// Base64 of little-endian f32 variances, row-major; see [`UncertaintyReply::variance_values`].
-    pub variance_f32: String,
-    pub variance: Option<Vec<f32>>,
-    pub heatmap_png: String,
-    pub variance_max: f32,
-    pub variance_mean: f32,
-    pub mean_png: String,
-    pub mask: MaskReport,
-    pub timings_ms: TimingsMs,
+    #[serde(flatten)]
+    pub body: UncertaintyResponse,
     #[serde(skip)]
     pub server_timing: ServerTiming,
+}
+
+impl std::ops::Deref for UncertaintyReply {
+    type Target = UncertaintyResponse;
+    fn deref(&self) -> &UncertaintyResponse {
+        &self.body
+    }
 }
 
 impl UncertaintyReply {

@@ -131,7 +131,7 @@ impl MapRequest {
 }
 
 /// The predicted map in the caller's own format when it came as a grid.
-#[derive(Debug, Clone, Serialize, ToSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct GridAnswer {
     /// Same header and info (georeferencing unchanged); observed cells bit-identical.
     #[schema(value_type = Option<Object>)]

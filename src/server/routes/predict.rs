@@ -85,7 +85,7 @@ impl ImageQuery {
 pub type PredictRequest = MapRequest;
 
 /// What the service did with the map: the effective patch mask of each frame and the framing.
-#[derive(Debug, Clone, Serialize, ToSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct MaskReport {
     #[schema(value_type = Vec<Object>)]
     pub frames: Vec<EffectiveMask>,
@@ -96,7 +96,7 @@ pub struct MaskReport {
     pub known_pixels: usize,
 }
 
-#[derive(Debug, Clone, Serialize, ToSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct TimingsMs {
     pub queue: f64,
     pub inference: f64,
@@ -111,7 +111,7 @@ impl From<Timings> for TimingsMs {
     }
 }
 
-#[derive(Debug, Clone, Serialize, ToSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct InpaintResponse {
     pub model: String,
     #[schema(value_type = String)]
@@ -132,7 +132,7 @@ pub struct InpaintResponse {
     pub timings_ms: TimingsMs,
 }
 
-#[derive(Debug, Clone, Serialize, ToSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct UncertaintyResponse {
     pub model: String,
     pub width: usize,
