@@ -3,7 +3,7 @@
 //! view), ask `/v1/inpaint` for the composite, and score it against the truth.
 //!
 //! Scores per map and ring (formulas in [`mapmae::scoring`]):
-//! - labels: the composite snapped to the nearest class colour, against the true classes:
+//! - labels: the server's labels of the composite (the model's fitted rule), against the true classes:
 //!   mIoU (mean IoU over the classes present in truth or prediction) and pixel accuracy, over
 //!   the masked patches and over the whole image;
 //! - image: the composite as RGB against the truth drawn in class colours: SSIM (11x11 Gaussian
