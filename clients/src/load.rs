@@ -770,7 +770,8 @@ mod tests {
     fn settings_are_validated_before_any_request() {
         let ok = LoadConfig::new("http://127.0.0.1:8080");
         assert!(ok.validate().is_ok());
-        let cases: Vec<Box<dyn Fn(&mut LoadConfig)>> = vec![
+        type Breaks = Box<dyn Fn(&mut LoadConfig)>;
+        let cases: Vec<Breaks> = vec![
             Box::new(|c| c.agents = 0),
             Box::new(|c| c.agents = MAX_AGENTS + 1),
             Box::new(|c| {
