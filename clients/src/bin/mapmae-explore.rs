@@ -8,7 +8,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use mapmae_clients::studies::cli::StudyArgs;
+use mapmae_clients::studies::cli::{self, StudyArgs};
 use mapmae_clients::studies::explore::{self, ExploreConfig};
 
 #[derive(Debug, Parser)]
@@ -82,20 +82,5 @@ async fn main() -> ExitCode {
             .load_maps_where(Some(50), |m| explore::usable(&m.map, &cfg))?;
         explore::run(&client, &maps, &cfg).await
     };
-    match run.await {
-        Ok(r) => {
-            println!("{}", r.markdown);
-            eprintln!(
-                "{} new runs; results in {}; figures: {:?}",
-                r.ran,
-                r.csv.display(),
-                r.figures
-            );
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("mapmae-explore: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    cli::exit("mapmae-explore", run.await)
 }

@@ -7,7 +7,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use mapmae_clients::studies::cli::StudyArgs;
+use mapmae_clients::studies::cli::{self, StudyArgs};
 use mapmae_clients::studies::fov::{self, FovConfig};
 
 #[derive(Debug, Parser)]
@@ -41,20 +41,5 @@ async fn main() -> ExitCode {
         };
         fov::run(&client, &maps, &cfg).await
     };
-    match run.await {
-        Ok(r) => {
-            println!("{}", r.markdown);
-            eprintln!(
-                "{} new runs; results in {}; figures: {:?}",
-                r.ran,
-                r.csv.display(),
-                r.figures
-            );
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("mapmae-fov: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    cli::exit("mapmae-fov", run.await)
 }

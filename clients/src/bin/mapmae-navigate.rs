@@ -7,7 +7,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use mapmae_clients::studies::cli::StudyArgs;
+use mapmae_clients::studies::cli::{self, StudyArgs};
 use mapmae_clients::studies::navigate::{self, NavConfig};
 
 #[derive(Debug, Parser)]
@@ -62,21 +62,5 @@ async fn main() -> ExitCode {
         };
         navigate::run(&client, &maps, &cfg).await
     };
-    match run.await {
-        Ok(r) => {
-            println!("{}", r.markdown);
-            eprintln!(
-                "maps {:?}; {} new runs; results in {}; figures: {:?}",
-                r.maps,
-                r.ran,
-                r.csv.display(),
-                r.figures
-            );
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("mapmae-navigate: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    cli::exit("mapmae-navigate", run.await)
 }

@@ -97,3 +97,56 @@ impl StudyArgs {
         Ok(maps)
     }
 }
+
+/// What every study's report tells the user when the run ends.
+pub trait Finished {
+    fn markdown(&self) -> &str;
+    fn ran(&self) -> usize;
+    fn csv(&self) -> &std::path::Path;
+    fn figures(&self) -> &[PathBuf];
+}
+
+macro_rules! finished {
+    ($($t:ty),*) => {$(
+        impl Finished for $t {
+            fn markdown(&self) -> &str {
+                &self.markdown
+            }
+            fn ran(&self) -> usize {
+                self.ran
+            }
+            fn csv(&self) -> &std::path::Path {
+                &self.csv
+            }
+            fn figures(&self) -> &[PathBuf] {
+                &self.figures
+            }
+        }
+    )*};
+}
+finished!(
+    super::fov::FovReport,
+    super::explore::ExploreReport,
+    super::navigate::NavReport
+);
+
+/// The end of a study binary: the table on stdout and where the files went on stderr, or the
+/// error, and the matching exit code.
+pub fn exit(binary: &str, result: Result<impl Finished, StudyError>) -> std::process::ExitCode {
+    match result {
+        Ok(r) => {
+            println!("{}", r.markdown());
+            eprintln!(
+                "{} new runs; results in {}; figures: {:?}",
+                r.ran(),
+                r.csv().display(),
+                r.figures()
+            );
+            std::process::ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{binary}: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
