@@ -98,10 +98,10 @@ impl MaeConfig {
     }
 
     /// The shipped default (`weights/mapmae-small`): encoder 128 wide, 4 layers, 2 heads;
-    /// decoder 96 wide, 2 layers, 3 heads; 1.25 M parameters. Why this size: it is the
-    /// largest candidate whose batch-1 forward with all 196 patches visible stays under
-    /// 20 ms on 2 cores, and at a fixed 90-minute CPU training budget it sees 3x the
-    /// samples of [`MaeConfig::small_map`], which the first shipped model showed to be
+    /// decoder 96 wide, 2 layers, 3 heads; 1.25 M parameters. Why this size: of six
+    /// candidates it was the only one whose batch-1 forward with all 196 patches visible
+    /// stays under 20 ms on 2 cores, and at a fixed 90-minute CPU training budget it sees
+    /// 4.4x the samples of [`MaeConfig::small_map`], which the first shipped model showed to be
     /// under-trained rather than short of capacity.
     pub fn compact_map() -> Self {
         MaeConfig {
