@@ -916,7 +916,8 @@ components:
           description: |-
             Offsets of the colour-to-class rule (free, occupied, outside) fitted for this model
             (`labels.json`, see `mapmae::labels`); all zero is nearest-colour labelling. Every
-            class map the service returns is labelled with it.
+            class map the service returns is labelled with it (read from the predictor; this copy
+            is what `/info` reports).
         learned:
           type: boolean
         licence:

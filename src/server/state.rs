@@ -33,17 +33,10 @@ pub struct ModelInfo {
     pub parameters: Option<usize>,
     /// Offsets of the colour-to-class rule (free, occupied, outside) fitted for this model
     /// (`labels.json`, see `mapmae::labels`); all zero is nearest-colour labelling. Every
-    /// class map the service returns is labelled with it.
+    /// class map the service returns is labelled with it (read from the predictor; this copy
+    /// is what `/info` reports).
     #[serde(default)]
     pub label_bias: [f32; 3],
-}
-
-impl ModelInfo {
-    pub fn label_rule(&self) -> crate::labels::LabelRule {
-        crate::labels::LabelRule {
-            bias: self.label_bias,
-        }
-    }
 }
 
 pub struct AppState {

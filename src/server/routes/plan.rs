@@ -137,7 +137,7 @@ async fn predict(
     let out = inference::inpaint(&st.engine, &prepared).await?;
     timings.queue += out.timings.queue;
     timings.inference += out.timings.inference;
-    let predicted = st.model.label_rule().classify(&out.composite);
+    let predicted = st.engine.predictor().labels().classify(&out.composite);
     let variance = match uncertainty {
         None => None,
         Some((params, raw)) => {

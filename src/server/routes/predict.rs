@@ -236,13 +236,15 @@ pub async fn inpaint(
         let loaded = load(&s, &req, is_bare.then_some(&body.bytes[..]))?;
         let out = inference::inpaint(&s.engine, &loaded.prepared).await?;
         let palette = loaded.map.decoded.palette.clone();
-        let labels = match &palette {
-            // The 3-class maps are read with the model's fitted rule, like every class map
-            // the service returns; other palettes by nearest colour.
-            Some(_) if loaded.map.decoded.modality == Modality::Occupancy => {
-                Some(s.model.label_rule().classify(&out.composite).to_rgb())
-            }
-            Some(p) => {
+        let rule = s.engine.predictor().labels();
+        // The 3-class maps are read with the model's fitted rule, like every class map the
+        // service returns (labels PNG and grid answer share one labelling); other palettes
+        // by nearest colour.
+        let classes = (loaded.map.decoded.modality == Modality::Occupancy)
+            .then(|| rule.classify(&out.composite));
+        let labels = match (&palette, &classes) {
+            (Some(_), Some(c)) => Some(c.to_rgb()),
+            (Some(p), None) => {
                 let l = mapio::to_labels(&out.composite, p);
                 Some(mapio::labels_to_rgb(
                     &l,
@@ -251,7 +253,7 @@ pub async fn inpaint(
                     p,
                 )?)
             }
-            None => None,
+            (None, _) => None,
         };
         if is_bare {
             let img = match q.output.as_deref().unwrap_or("composite") {
@@ -271,7 +273,7 @@ pub async fn inpaint(
         }
         let grid = match &loaded.map.grid {
             Some(_) => {
-                let classes = s.model.label_rule().classify(&out.composite);
+                let classes = classes.unwrap_or_else(|| rule.classify(&out.composite));
                 grid_answer(&loaded.map, &classes, &loaded.prepared.input.known)?
             }
             None => None,
@@ -406,7 +408,7 @@ pub async fn occupancy(State(st): State<SharedState>, body: Body) -> Response {
         }
         let loaded = load(&s, &req, None)?;
         let out = inference::inpaint(&s.engine, &loaded.prepared).await?;
-        let classes = s.model.label_rule().classify(&out.composite);
+        let classes = s.engine.predictor().labels().classify(&out.composite);
         let answer = grid_answer(&loaded.map, &classes, &loaded.prepared.input.known)?
             .ok_or_else(|| ApiError::Validation("give `occupancy_grid` or `map_server`".into()))?;
         if bare_grid {
