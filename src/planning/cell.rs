@@ -122,7 +122,7 @@ pub(crate) fn check_len(what: &str, got: usize, expected: usize) -> Result<(), P
 }
 
 /// The eight moves, orthogonal first, as (dx, dy).
-pub(crate) const MOVES: [(isize, isize); 8] = [
+pub const MOVES: [(isize, isize); 8] = [
     (1, 0),
     (-1, 0),
     (0, 1),
@@ -134,7 +134,7 @@ pub(crate) const MOVES: [(isize, isize); 8] = [
 ];
 
 /// The neighbour of `c` by `(dx, dy)` if it lies inside the map.
-pub(crate) fn offset(c: Cell, d: (isize, isize), width: usize, height: usize) -> Option<Cell> {
+pub fn offset(c: Cell, d: (isize, isize), width: usize, height: usize) -> Option<Cell> {
     let x = c.x.checked_add_signed(d.0)?;
     let y = c.y.checked_add_signed(d.1)?;
     (x < width && y < height).then_some(Cell { x, y })

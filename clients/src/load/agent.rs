@@ -13,6 +13,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use mapmae::grid::{Class, ClassMap, PatchGrid, MAP_SIZE, PATCH};
+use mapmae::planning::cell::MOVES;
 
 use super::verify::{fully_known_patches, Marker, Sent};
 
@@ -124,17 +125,7 @@ impl World {
     /// frontier explorer on the predicted map), ties broken at random; a random reachable move
     /// when nothing new is in reach. Returns false when the robot cannot move at all.
     pub fn step(&mut self, predicted: &RgbImage, rng: &mut ChaCha8Rng) -> bool {
-        let dirs: [(isize, isize); 8] = [
-            (1, 0),
-            (-1, 0),
-            (0, 1),
-            (0, -1),
-            (1, 1),
-            (1, -1),
-            (-1, 1),
-            (-1, -1),
-        ];
-        let mut candidates: Vec<(usize, usize)> = dirs
+        let mut candidates: Vec<(usize, usize)> = MOVES
             .iter()
             .filter_map(|&(dx, dy)| {
                 let x = self.pos.0 as isize + dx * STEP as isize;

@@ -13,6 +13,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use mapmae::dataset::{folder, Dataset, Licence, LoadOptions, MapSample, Source};
 use mapmae::grid::{Class, ClassMap};
 use mapmae::mapio::{encode, MaskSpec, Modality};
+use mapmae::planning::cell::{offset, MOVES};
 use mapmae::planning::{Cell, KnownMap};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -122,30 +123,12 @@ pub fn derive_seed(base: u64, parts: &[&str]) -> u64 {
 /// The 8 neighbours of a cell a robot may step to on the truth: free, and for a diagonal both
 /// orthogonal cells free too (the planner's no-corner-cutting rule).
 fn free_moves(map: &ClassMap, c: Cell) -> impl Iterator<Item = Cell> + '_ {
-    const D: [(i64, i64); 8] = [
-        (1, 0),
-        (-1, 0),
-        (0, 1),
-        (0, -1),
-        (1, 1),
-        (1, -1),
-        (-1, 1),
-        (-1, -1),
-    ];
-    let free = move |x: i64, y: i64| {
-        x >= 0
-            && y >= 0
-            && (x as usize) < map.width
-            && (y as usize) < map.height
-            && map.get(x as usize, y as usize) == Class::Free
-    };
-    D.iter().filter_map(move |&(dx, dy)| {
-        let (x, y) = (c.x as i64 + dx, c.y as i64 + dy);
-        let ok = free(x, y)
-            && (dx == 0
-                || dy == 0
-                || (free(c.x as i64 + dx, c.y as i64) && free(c.x as i64, c.y as i64 + dy)));
-        ok.then(|| Cell::new(x as usize, y as usize))
+    let free =
+        move |d| offset(c, d, map.width, map.height).filter(|n| map.get(n.x, n.y) == Class::Free);
+    MOVES.iter().filter_map(move |&(dx, dy)| {
+        let n = free((dx, dy))?;
+        let corner_ok = dx == 0 || dy == 0 || (free((dx, 0)).is_some() && free((0, dy)).is_some());
+        corner_ok.then_some(n)
     })
 }
 
