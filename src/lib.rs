@@ -3,9 +3,7 @@
 //! Data path of one request, one module per arrow: bytes -> [`mapio`] (decoding, validation,
 //! masks) -> [`engine`] (queue, batching) -> [`model`] (the MAE forward) -> labels / composite /
 //! variance -> [`planning`] (optional) -> encoded response ([`server`]).
-pub mod dataset;
 pub mod engine;
-pub mod eval;
 pub mod grid;
 pub mod inference;
 pub mod labels;
@@ -13,7 +11,4 @@ pub mod mapio;
 pub mod model;
 pub mod planning;
 pub mod predictor;
-pub mod procgen;
-pub mod scoring;
 pub mod server;
-pub mod train;

@@ -270,8 +270,8 @@ pub fn load_maps(source: &MapSource, seed: u64) -> Result<Vec<ClassMap>, LoadErr
     let maps = match source {
         MapSource::Procgen { pool } => (0..*pool)
             .map(|i| {
-                mapmae::procgen::generate(
-                    &mapmae::procgen::GeneratorParams::default(),
+                crate::procgen::generate(
+                    &crate::procgen::GeneratorParams::default(),
                     mix(seed, 1_000_000 + i as u64),
                 )
                 .map_err(|e| LoadError::Maps(format!("procgen map {i}: {e}")))

@@ -3,8 +3,8 @@
 //! the goal in fewer steps than the non-predictive one (unknown as free, moving only through
 //! observed cells), both driven over the HTTP API under the same step semantics.
 
-use mapmae::dataset::{Dataset, LoadOptions, Source};
 use mapmae::server::ServerConfig;
+use mapmae_clients::dataset::{Dataset, LoadOptions, Source};
 use mapmae_clients::studies::navigate::{largest_maps, pick_pair, run_one, NavConfig};
 use mapmae_clients::MapmaeClient;
 use std::path::Path;

@@ -6,11 +6,11 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use std::time::Duration;
 
-use mapmae::dataset::MapSample;
 use mapmae::grid::Class;
 use mapmae::model::{weights, MaeConfig};
 use mapmae::server::{ServerConfig, Spawned};
 use mapmae_clients::api::MapmaeClient;
+use mapmae_clients::dataset::MapSample;
 use mapmae_clients::studies::common::{
     cells_from_field, floats_from_field, largest_free_region, MapSource,
 };
@@ -56,8 +56,11 @@ fn maps(dir: &Path) -> Vec<MapSample> {
     let folder = dir.join("maps");
     std::fs::create_dir_all(&folder).unwrap();
     for seed in [3u64, 11] {
-        let m = mapmae::procgen::generate(&mapmae::procgen::GeneratorParams::default(), seed)
-            .expect("generate");
+        let m = mapmae_clients::procgen::generate(
+            &mapmae_clients::procgen::GeneratorParams::default(),
+            seed,
+        )
+        .expect("generate");
         let png = mapmae::mapio::encode::encode_png_rgb(&m.to_rgb()).unwrap();
         std::fs::write(folder.join(format!("plan{seed}.png")), png).unwrap();
     }

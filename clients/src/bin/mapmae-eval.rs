@@ -12,12 +12,13 @@ use anyhow::{bail, Context, Result};
 use candle_core::Device;
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
-use mapmae::dataset::{Dataset, LicenceFilter, LoadOptions, Source, Split};
-use mapmae::eval::{self, default_schemes};
 use mapmae::grid::{MAP_SIZE, PATCH};
 use mapmae::labels::{self, LabelFile, LabelRule};
 use mapmae::model::Mae;
 use mapmae::predictor::{Baseline, BaselineKind, MaePredictor, MapPredictor};
+use mapmae_clients::dataset::{Dataset, LicenceFilter, LoadOptions, Source, Split};
+use mapmae_clients::eval::{self, default_schemes};
+use mapmae_clients::labels_fit;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -206,8 +207,8 @@ fn fit_labels(
     let p = predictor_with(spec, device, false)?;
     let schemes = default_schemes();
     let samples = eval::label_fit_samples(p.as_ref(), &maps, &schemes, args.seed, args.batch)?;
-    let plain = labels::objective(&samples, &LabelRule::NEAREST);
-    let (rule, score) = labels::fit(&samples, args.fit_steps)?;
+    let plain = labels_fit::objective(&samples, &LabelRule::NEAREST);
+    let (rule, score) = labels_fit::fit(&samples, args.fit_steps)?;
     let file =
         LabelFile {
             rule,

@@ -13,10 +13,12 @@ use anyhow::{bail, Context, Result};
 use candle_core::Device;
 use clap::{Parser, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use mapmae::dataset::{Dataset, LoadOptions, Source, Split};
 use mapmae::model::MaeConfig;
-use mapmae::procgen::{self, GeneratorParams};
-use mapmae::train::{find_checkpoint, Generator, LossLog, Start, TrainConfig, TrainData, Trainer};
+use mapmae_clients::dataset::{Dataset, LoadOptions, Source, Split};
+use mapmae_clients::procgen::{self, GeneratorParams};
+use mapmae_clients::train::{
+    find_checkpoint, Generator, LossLog, Start, TrainConfig, TrainData, Trainer,
+};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Preset {
@@ -152,7 +154,7 @@ fn training_data(args: &Args, size: usize) -> Result<TrainData> {
         if size != mapmae::grid::MAP_SIZE {
             real = real
                 .iter()
-                .map(|m| mapmae::dataset::resample_priority(m, size, size))
+                .map(|m| mapmae_clients::dataset::resample_priority(m, size, size))
                 .collect::<std::result::Result<_, _>>()?;
         }
     }

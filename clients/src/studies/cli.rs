@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use mapmae::dataset::MapSample;
+use crate::dataset::MapSample;
 
 use super::common::{spread, MapSource};
 use super::StudyError;

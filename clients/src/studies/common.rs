@@ -8,9 +8,9 @@ use std::fs::{File, OpenOptions};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
+use crate::dataset::{folder, Dataset, Licence, LoadOptions, MapSample, Source};
 use image::{Rgba, RgbaImage};
 use indicatif::{ProgressBar, ProgressStyle};
-use mapmae::dataset::{folder, Dataset, Licence, LoadOptions, MapSample, Source};
 use mapmae::grid::{Class, ClassMap};
 use mapmae::mapio::{encode, MaskSpec, Modality};
 use mapmae::planning::cell::{offset, MOVES};
@@ -70,11 +70,11 @@ impl MapSource {
             }
             MapSource::Folder(dir) => folder::load(dir, Source::Folder, Licence::Generated, None)?,
             MapSource::Procgen { count, seed } => {
-                let params = mapmae::procgen::GeneratorParams::default();
+                let params = crate::procgen::GeneratorParams::default();
                 (0..*count as u64)
                     .map(|i| {
                         let s = seed.wrapping_add(i);
-                        mapmae::procgen::generate(&params, s)
+                        crate::procgen::generate(&params, s)
                             .map(|map| MapSample {
                                 id: format!("generated/{s}"),
                                 source: Source::Generated,
@@ -392,7 +392,7 @@ pub fn markdown_table(headers: &[&str], rows: &[Vec<String>]) -> String {
 
 /// `mean ± std` (population std) with `digits` decimals, `-` for an empty sample.
 pub fn mean_std(values: &[f64], digits: usize) -> String {
-    match mapmae::scoring::summarize(values) {
+    match crate::scoring::summarize(values) {
         Ok(s) => format!("{:.*} ± {:.*}", digits, s.mean, digits, s.std),
         Err(_) => "-".into(),
     }

@@ -11,11 +11,11 @@ pub enum StudyError {
     #[error(transparent)]
     Client(#[from] ClientError),
     #[error("maps: {0}")]
-    Dataset(#[from] mapmae::dataset::DatasetError),
+    Dataset(#[from] crate::dataset::DatasetError),
     #[error("planning: {0}")]
     Plan(#[from] mapmae::planning::PlanError),
     #[error("scoring: {0}")]
-    Scoring(#[from] mapmae::scoring::ScoringError),
+    Scoring(#[from] crate::scoring::ScoringError),
     #[error("map encoding: {0}")]
     MapIo(#[from] mapmae::mapio::MapIoError),
     #[error("{}: {source}", path.display())]

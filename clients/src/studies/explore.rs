@@ -37,14 +37,14 @@
 use std::collections::HashSet;
 use std::path::PathBuf;
 
-use mapmae::dataset::MapSample;
+use crate::dataset::MapSample;
+use crate::scoring::summarize;
 use mapmae::grid::{Class, ClassMap};
 use mapmae::planning::sim::composite;
 use mapmae::planning::{
     advance, astar, coverage, map_accuracy, sense, Cell, Costmap, CostmapParams, ExploreAlgorithm,
     ExplorePhase, KnownMap, MoveRule, PlanError, UnknownPolicy,
 };
-use mapmae::scoring::summarize;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

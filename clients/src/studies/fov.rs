@@ -2,7 +2,7 @@
 //! a fully known map (a 1.17x, 1.40x or 1.75x linear expansion of the 12, 10 or 8 patch wide
 //! view), ask `/v1/inpaint` for the composite, and score it against the truth.
 //!
-//! Scores per map and ring (formulas in [`mapmae::scoring`]):
+//! Scores per map and ring (formulas in [`crate::scoring`]):
 //! - labels: the server's labels of the composite (the model's fitted rule), against the true classes:
 //!   mIoU (mean IoU over the classes present in truth or prediction) and pixel accuracy, over
 //!   the masked patches and over the whole image;
@@ -16,11 +16,11 @@
 
 use std::path::PathBuf;
 
+use crate::dataset::MapSample;
+use crate::scoring::{image_scores, label_scores, patch_region, summarize};
 use image::RgbImage;
-use mapmae::dataset::MapSample;
 use mapmae::grid::{ClassMap, PatchGrid, MAP_SIZE};
 use mapmae::mapio::MaskSpec;
-use mapmae::scoring::{image_scores, label_scores, patch_region, summarize};
 use serde::{Deserialize, Serialize};
 
 use super::common::{
@@ -464,7 +464,7 @@ mod tests {
         assert_eq!(perfect.acc_whole, 1.0);
         assert_eq!(perfect.mse_whole, 0.0);
         assert!((perfect.ssim_masked - 1.0).abs() < 1e-12);
-        assert_eq!(perfect.psnr_masked, mapmae::scoring::PSNR_CAP_DB);
+        assert_eq!(perfect.psnr_masked, crate::scoring::PSNR_CAP_DB);
         // Paint the hidden ring all free: the masked scores drop, the whole-image ones less.
         let region = masked_region(2).unwrap();
         let mut wrong = truth.to_rgb();
@@ -511,9 +511,9 @@ mod tests {
         let truth = rooms();
         let m = MapSample {
             id: "m".into(),
-            source: mapmae::dataset::Source::Generated,
+            source: crate::dataset::Source::Generated,
             building: "b".into(),
-            licence: mapmae::dataset::Licence::Generated,
+            licence: crate::dataset::Licence::Generated,
             map: truth.clone(),
         };
         let img = sample_grid(1, &[(&m, truth.to_rgb())]).unwrap();

@@ -27,14 +27,14 @@
 use std::collections::HashSet;
 use std::path::PathBuf;
 
+use crate::dataset::MapSample;
+use crate::scoring::summarize;
 use image::RgbImage;
-use mapmae::dataset::MapSample;
 use mapmae::grid::{Class, ClassMap};
 use mapmae::planning::{
     advance, path_costs_from, sense, Cell, Costmap, CostmapParams, KnownMap, MoveRule, StopReason,
     UnknownPolicy,
 };
-use mapmae::scoring::summarize;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -674,9 +674,9 @@ mod tests {
             }
             MapSample {
                 id: id.into(),
-                source: mapmae::dataset::Source::Generated,
+                source: crate::dataset::Source::Generated,
                 building: id.into(),
-                licence: mapmae::dataset::Licence::Generated,
+                licence: crate::dataset::Licence::Generated,
                 map: m,
             }
         };

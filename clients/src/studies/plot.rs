@@ -224,7 +224,7 @@ pub fn histogram_panels(
             );
         }
         let finite: Vec<f64> = p.values.iter().copied().filter(|v| v.is_finite()).collect();
-        if let Ok(s) = mapmae::scoring::summarize(&finite) {
+        if let Ok(s) = crate::scoring::summarize(&finite) {
             let mx = x_of(s.median);
             let mut y = top;
             while y < base {

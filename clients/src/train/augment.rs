@@ -1,7 +1,7 @@
 //! Flips and quarter turns. A top-down map has no preferred orientation (north is wherever the
 //! robot's SLAM put it), so the eight symmetries of the square are free extra training maps.
 
-use crate::grid::ClassMap;
+use mapmae::grid::ClassMap;
 
 /// One of the eight symmetries of the square: `turns` quarter turns clockwise, then a
 /// left-right mirror when `mirror`.
@@ -65,7 +65,7 @@ fn mirror(map: &ClassMap) -> ClassMap {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::Class;
+    use mapmae::grid::Class;
 
     fn marked() -> ClassMap {
         // 3 wide, 2 high: occupied at (0, 0) top-left, outside at (2, 1) bottom-right.

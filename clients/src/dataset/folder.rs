@@ -7,7 +7,7 @@ use std::path::Path;
 
 use super::pool::fit_square;
 use super::{sorted_entries, DatasetError, Licence, MapSample, Source};
-use crate::grid::{ClassMap, MAP_SIZE};
+use mapmae::grid::{ClassMap, MAP_SIZE};
 
 /// Reads one class-colour PNG and fits it into 224x224.
 pub fn read_map(path: &Path) -> Result<ClassMap, DatasetError> {

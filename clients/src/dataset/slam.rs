@@ -42,7 +42,7 @@ use super::window::METRIC_RESOLUTION;
 use super::{
     sorted_entries, window_samples, DatasetError, Licence, LoadOptions, MapSample, Source,
 };
-use crate::grid::{Class, ClassMap};
+use mapmae::grid::{Class, ClassMap};
 
 /// Free threshold cap when the image holds the unknown gray 205.
 pub const UNKNOWN_205_FREE_CAP: f64 = 0.196;

@@ -3,7 +3,7 @@
 //!
 //! Masks are row-major `&[bool]` of `w * h`; callers guarantee the length (all are built here).
 
-use crate::grid::{Class, ClassMap};
+use mapmae::grid::{Class, ClassMap};
 
 /// Value standing for "no feature pixel" in the distance transform; finite so the lower-envelope
 /// arithmetic never meets inf - inf.

@@ -27,7 +27,7 @@ use super::morph::fill_short_runs;
 use super::{
     sorted_entries, window_samples, DatasetError, Licence, LoadOptions, MapSample, Source,
 };
-use crate::grid::{Class, ClassMap};
+use mapmae::grid::{Class, ClassMap};
 
 /// Longest id-0 run bridged as a separator.
 pub const MAX_SEPARATOR_RUN: usize = 6;

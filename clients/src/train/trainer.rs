@@ -23,8 +23,8 @@ use super::masks::MaskMix;
 use super::optim::{AdamW, AdamWConfig};
 use super::params;
 use super::schedule::LrSchedule;
-use crate::grid::PatchGrid;
-use crate::model::{weights, Mae, MaeConfig, Mode};
+use mapmae::grid::PatchGrid;
+use mapmae::model::{weights, Mae, MaeConfig, Mode};
 
 /// Everything that decides a run besides its data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -15,8 +15,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use super::error::{Result, TrainError};
-use crate::model::weights::{sincos_table, tensor_shapes};
-use crate::model::MaeConfig;
+use mapmae::model::weights::{sincos_table, tensor_shapes};
+use mapmae::model::MaeConfig;
 
 /// Hub names of the fixed sin-cos tables.
 pub const FIXED_TABLES: [&str; 2] = [

@@ -27,7 +27,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
 
-use crate::grid::{Class, ClassMap, MAP_SIZE};
+use mapmae::grid::{Class, ClassMap, MAP_SIZE};
 
 /// Wall left on each side of a door, so a door never merges into a wall junction.
 const DOOR_MARGIN: usize = 2;

@@ -22,7 +22,7 @@ pub mod window;
 
 use std::path::{Path, PathBuf};
 
-use crate::grid::ClassMap;
+use mapmae::grid::ClassMap;
 
 pub use error::DatasetError;
 pub use pool::{pool_priority, resample_priority};

@@ -6,7 +6,7 @@
 
 use super::pool::letterbox;
 use super::DatasetError;
-use crate::grid::{Class, ClassMap, MAP_SIZE};
+use mapmae::grid::{Class, ClassMap, MAP_SIZE};
 
 /// Metres per pixel of the windows cut from maps with a known metric scale (IPA, SLAM): a
 /// 224 px window is 22.4 m, a few rooms, close to the extent of an R2V apartment plan.

@@ -10,7 +10,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::error::{Result, TrainError};
-use crate::grid::PatchGrid;
+use mapmae::grid::PatchGrid;
 
 /// How exploring robots uncover a map: each robot walks the patch lattice and sees the 3x3
 /// (by default) patch block around itself at every step, until the union covers the drawn

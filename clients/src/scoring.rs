@@ -20,7 +20,7 @@ use image::RgbImage;
 use serde::Serialize;
 use thiserror::Error;
 
-use crate::grid::{Class, ClassMap, PatchGrid};
+use mapmae::grid::{Class, ClassMap, PatchGrid};
 
 /// PSNR reported when two images are identical (MSE = 0), and the ceiling for any PSNR: an
 /// infinite value would poison means over a test set, and no real prediction gets near 100 dB
@@ -556,7 +556,7 @@ pub fn summarize(values: &[f64]) -> Result<Summary, ScoringError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::Class::{Free as F, Occupied as O, Outside as X};
+    use mapmae::grid::Class::{Free as F, Occupied as O, Outside as X};
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol

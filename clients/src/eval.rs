@@ -19,12 +19,13 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::grid::{ClassMap, PatchGrid};
-use crate::labels::{FitSample, LabelRule};
-use crate::model::imaging::IMAGENET_MEAN;
-use crate::predictor::{MapPredictor, PredictError, PredictInput};
+use crate::labels_fit::{FitError, FitSample};
 use crate::scoring::{self, LabelScores, ScoringError};
 use crate::train::{FootprintWalk, MaskScheme, TrainError};
+use mapmae::grid::{ClassMap, PatchGrid};
+use mapmae::labels::LabelRule;
+use mapmae::model::imaging::IMAGENET_MEAN;
+use mapmae::predictor::{MapPredictor, PredictError, PredictInput};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
@@ -34,6 +35,8 @@ pub enum EvalError {
     Scoring(#[from] ScoringError),
     #[error(transparent)]
     Mask(#[from] TrainError),
+    #[error(transparent)]
+    Fit(#[from] FitError),
     #[error("invalid evaluation input: {0}")]
     Invalid(String),
 }
@@ -226,7 +229,7 @@ pub fn evaluate(
 }
 
 /// The hidden pixels of `predictor`'s raw predictions on `maps` under each scheme (group =
-/// scheme index), on the same masks as [`evaluate`]: the input of [`crate::labels::fit`].
+/// scheme index), on the same masks as [`evaluate`]: the input of [`crate::labels_fit::fit`].
 pub fn label_fit_samples(
     predictor: &dyn MapPredictor,
     maps: &[ClassMap],
@@ -244,10 +247,7 @@ pub fn label_fit_samples(
         |k, map, input, pred| {
             let painted = unit_to_rgb(pred, map.width, map.height)?;
             let hidden: Vec<bool> = input.known.iter().map(|&k| !k).collect();
-            out.push(
-                FitSample::new(k, &painted, map, &hidden)
-                    .map_err(|e| EvalError::Invalid(e.to_string()))?,
-            );
+            out.push(FitSample::new(k, &painted, map, &hidden)?);
             Ok(())
         },
     )?;
@@ -439,8 +439,8 @@ pub fn csv(rows: &[SchemeRow]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::Class;
-    use crate::predictor::{Baseline, BaselineKind};
+    use mapmae::grid::Class;
+    use mapmae::predictor::{Baseline, BaselineKind};
 
     /// Left half free, right half occupied, on a 32 px map with 8 px patches.
     fn halves() -> ClassMap {
@@ -526,7 +526,7 @@ mod tests {
         let samples = label_fit_samples(&p, &maps, &schemes, 5, 2).unwrap();
         assert_eq!(samples.len(), 6);
         let want = rows.iter().map(|r| r.miou_masked).sum::<f64>() / 2.0;
-        let got = crate::labels::objective(&samples, &LabelRule::NEAREST);
+        let got = crate::labels_fit::objective(&samples, &LabelRule::NEAREST);
         assert!((want - got).abs() < 1e-12, "{want} vs {got}");
     }
 

@@ -1,20 +1,26 @@
 //! Loader tests on the committed fixtures (`tests/fixtures/data`), on synthetic maps written
-//! to a temporary folder, and - when `../shared/data` sits beside the checkout, as in CI - on
-//! the whole real dataset.
+//! to a temporary folder, and on the whole real dataset in `../shared/data`, which sits beside
+//! the checkout (in CI too).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use super::*;
-use crate::grid::{Class, ClassMap, MAP_SIZE};
+use mapmae::grid::{Class, ClassMap, MAP_SIZE};
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/data")
 }
 
-fn shared_data() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    p.join("README.md").is_file().then_some(p)
+/// The real dataset beside the checkout; its absence is a broken set-up, not a reason to pass.
+fn shared_data() -> PathBuf {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data");
+    assert!(
+        p.join("README.md").is_file(),
+        "{} is missing: the real-data checks need the shared dataset beside the checkout",
+        p.display()
+    );
+    p
 }
 
 fn any_licence() -> LoadOptions {
@@ -573,10 +579,7 @@ fn folder_of_class_colour_maps() {
 
 #[test]
 fn the_real_shared_data_loads_into_plausible_maps() {
-    let Some(root) = shared_data() else {
-        eprintln!("../shared/data not present: skipping the real-data check");
-        return;
-    };
+    let root = shared_data();
     let t = std::time::Instant::now();
     let all = Dataset::load(&root, &LoadOptions::everything()).unwrap();
     let elapsed = t.elapsed();

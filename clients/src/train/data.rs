@@ -10,8 +10,8 @@ use sha2::{Digest, Sha256};
 
 use super::augment::Dihedral;
 use super::error::{Result, TrainError};
-use crate::grid::{Class, ClassMap};
-use crate::model::imaging::{IMAGENET_MEAN, IMAGENET_STD};
+use mapmae::grid::{Class, ClassMap};
+use mapmae::model::imaging::{IMAGENET_MEAN, IMAGENET_STD};
 
 /// Makes the map for a seed; the same seed must give the same map.
 pub type Generator = Arc<dyn Fn(u64) -> std::result::Result<ClassMap, String> + Send + Sync>;
@@ -160,7 +160,7 @@ pub fn normalised_chw(map: &ClassMap) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::imaging::normalise;
+    use mapmae::model::imaging::normalise;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 

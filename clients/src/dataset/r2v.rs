@@ -24,7 +24,7 @@ use std::path::Path;
 
 use super::morph::{flood, flood_from_border};
 use super::{sorted_entries, DatasetError, Licence, LoadOptions, MapSample, Source};
-use crate::grid::{Class, ClassMap, MAP_SIZE};
+use mapmae::grid::{Class, ClassMap, MAP_SIZE};
 
 /// Padding around the plan, in pixels of the final map.
 pub const PAD: usize = 8;

@@ -8,8 +8,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::*;
-use crate::grid::{Class, ClassMap};
 use crate::train::data::Generator;
+use mapmae::grid::{Class, ClassMap};
 
 /// A walled rectangular room with one inner wall and a door, on an outside background.
 fn room(seed: u64, size: usize) -> Result<ClassMap> {
@@ -84,7 +84,7 @@ fn a_few_steps_lower_the_loss_deterministically() {
         .unwrap()
         .mean_keepdim(3)
         .unwrap();
-    let flat = crate::model::imaging::patchify(
+    let flat = mapmae::model::imaging::patchify(
         &mean.broadcast_as(x.shape()).unwrap().contiguous().unwrap(),
         8,
     )
@@ -358,7 +358,7 @@ fn occupied_weight_reweights_only_wall_pixels() {
     // By hand, pixel by pixel over the masked patches.
     let cfg = &t.config().model;
     let (p, g, s) = (cfg.patch_size, cfg.grid(), cfg.image_size);
-    let img = crate::model::imaging::unpatchify(&logits, p, g, 3).unwrap();
+    let img = mapmae::model::imaging::unpatchify(&logits, p, g, 3).unwrap();
     let xs: Vec<f32> = x.flatten_all().unwrap().to_vec1().unwrap();
     let ys: Vec<f32> = img.flatten_all().unwrap().to_vec1().unwrap();
     let (mut num, mut den, mut walls) = (0f64, 0f64, 0usize);

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use crate::model::ModelError;
+use mapmae::model::ModelError;
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {

@@ -6,7 +6,7 @@
 //! free if any free pixel does, else outside.
 
 use super::DatasetError;
-use crate::grid::{Class, ClassMap};
+use mapmae::grid::{Class, ClassMap};
 
 /// Pooling rank of a class; higher wins.
 pub fn rank(c: Class) -> u8 {

@@ -31,7 +31,7 @@ use super::window::METRIC_RESOLUTION;
 use super::{
     sorted_entries, window_samples, DatasetError, Licence, LoadOptions, MapSample, Source,
 };
-use crate::grid::{Class, ClassMap};
+use mapmae::grid::{Class, ClassMap};
 
 /// Metres per pixel of the IPA maps.
 pub const RESOLUTION: f64 = 0.05;
