@@ -1,6 +1,8 @@
 //! Request-level inference, between map I/O and the engine: runs the frames of a prepared map
-//! through the engine, stitches them, and computes the noise-perturbation uncertainty. No HTTP
-//! here, so the planners' and the experiment clients' semantics match the endpoints exactly.
+//! through the engine, stitches them, computes the noise-perturbation uncertainty, and turns the
+//! result into the class map a planner reads ([`predict_classes`], the one labelling of the
+//! service). No HTTP here, so the planners' and the experiment clients' semantics match the
+//! endpoints exactly.
 //!
 //! Uncertainty (the paper's method, after Mi et al.'s "infer-noise"): the MAE is
 //! deterministic, so we perturb its *visible input* with Gaussian noise of standard deviation
@@ -8,12 +10,14 @@
 //! report per pixel the variance over the samples summed over the three channels (population
 //! variance, i.e. divided by n). Pixels the caller observed are pasted back and have variance 0.
 
-use crate::engine::{Engine, EngineError};
-use crate::mapio::{self, EffectiveMask, MapIoError, Prepared};
+use crate::engine::{Engine, EngineError, JobResult};
+use crate::grid::ClassMap;
+use crate::mapio::{self, EffectiveMask, MapIoError, Modality, Palette, Prepared};
 use crate::predictor::PredictInput;
 use image::RgbImage;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
+use std::ops::{Add, AddAssign};
 use std::time::Duration;
 
 /// Hard limits on uncertainty parameters, so no request can ask for unbounded work.
@@ -32,17 +36,35 @@ pub enum InferenceError {
     Params(String),
 }
 
-/// Where a request's time went, for the timing headers.
-#[derive(Debug, Clone, Copy, Default)]
+/// Where a request's time went, for the timing headers. Parts of a request add up with `+`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Timings {
     pub queue: Duration,
     pub inference: Duration,
 }
 
-impl Timings {
-    fn add(&mut self, r: &crate::engine::JobResult) {
-        self.queue += r.queue_time;
-        self.inference += r.inference_time;
+impl From<&JobResult> for Timings {
+    fn from(r: &JobResult) -> Self {
+        Timings {
+            queue: r.queue_time,
+            inference: r.inference_time,
+        }
+    }
+}
+
+impl Add for Timings {
+    type Output = Timings;
+    fn add(self, o: Timings) -> Timings {
+        Timings {
+            queue: self.queue + o.queue,
+            inference: self.inference + o.inference,
+        }
+    }
+}
+
+impl AddAssign for Timings {
+    fn add_assign(&mut self, o: Timings) {
+        *self = *self + o;
     }
 }
 
@@ -92,7 +114,7 @@ pub async fn inpaint(engine: &Engine, prepared: &Prepared) -> Result<Inpainted, 
     let mut outputs = Vec::with_capacity(inputs.len());
     for chunk in inputs.chunks(max) {
         let r = engine.submit(chunk.to_vec()).await?;
-        timings.add(&r);
+        timings += Timings::from(&r);
         outputs.extend(r.outputs);
     }
     let preds: Vec<RgbImage> = outputs.iter().map(|o| to_rgb(o, side)).collect();
@@ -105,7 +127,7 @@ pub async fn inpaint(engine: &Engine, prepared: &Prepared) -> Result<Inpainted, 
     })
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UncertaintyParams {
     pub samples: usize,
     pub sigma: f32,
@@ -123,11 +145,10 @@ impl Default for UncertaintyParams {
 }
 
 impl UncertaintyParams {
-    pub fn validate(&self, max_batch: usize) -> Result<(), InferenceError> {
-        let cap = MAX_SAMPLES.min(max_batch);
-        if self.samples < 2 || self.samples > cap {
+    pub fn validate(&self) -> Result<(), InferenceError> {
+        if self.samples < 2 || self.samples > MAX_SAMPLES {
             return Err(InferenceError::Params(format!(
-                "n = {} must be between 2 and {cap}",
+                "n = {} must be between 2 and {MAX_SAMPLES}",
                 self.samples
             )));
         }
@@ -150,7 +171,8 @@ pub struct Uncertainty {
     pub timings: Timings,
 }
 
-/// The n perturbed samples of one frame run as one job; frames run one after another.
+/// The n perturbed samples of one frame run as one job (several when n is over the engine's
+/// batch); frames run one after another.
 pub async fn uncertainty(
     engine: &Engine,
     prepared: &Prepared,
@@ -173,7 +195,7 @@ pub async fn uncertainty_raw(
     prepared: &Prepared,
     params: &UncertaintyParams,
 ) -> Result<Uncertainty, InferenceError> {
-    params.validate(engine.config().max_batch)?;
+    params.validate()?;
     let side = engine.predictor().image_size();
     let hw = side * side;
     let normal =
@@ -197,17 +219,21 @@ pub async fn uncertainty_raw(
                 s
             })
             .collect();
-        let r = engine.submit(samples).await?;
-        timings.add(&r);
-        let n = r.outputs.len() as f32;
+        let mut outputs = Vec::with_capacity(samples.len());
+        for chunk in samples.chunks(engine.config().max_batch.max(1)) {
+            let r = engine.submit(chunk.to_vec()).await?;
+            timings += Timings::from(&r);
+            outputs.extend(r.outputs);
+        }
+        let n = outputs.len() as f32;
         let mut mean = vec![0f32; 3 * hw];
-        for o in &r.outputs {
+        for o in &outputs {
             for (m, v) in mean.iter_mut().zip(o) {
                 *m += v / n;
             }
         }
         let mut var = vec![0f32; hw];
-        for o in &r.outputs {
+        for o in &outputs {
             for c in 0..3 {
                 for i in 0..hw {
                     let d = o[c * hw + i] - mean[c * hw + i];
@@ -226,4 +252,115 @@ pub async fn uncertainty_raw(
         mean_composite,
         timings,
     })
+}
+
+/// Which variance a planning prediction also needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Spread {
+    /// Variance zeroed at observed pixels ([`uncertainty`]): how unsure the prediction is where
+    /// nothing was seen (navigation's uncertainty penalty).
+    Unobserved(UncertaintyParams),
+    /// The model's own variance everywhere ([`uncertainty_raw`]): KMeans-U2 clusters explored
+    /// cells whose prediction is unstable.
+    Everywhere(UncertaintyParams),
+}
+
+/// A map predicted for planning: its classes and, when asked, its variance.
+pub struct ClassPrediction {
+    /// The composite labelled with the served model's rule.
+    pub classes: ClassMap,
+    pub composite: RgbImage,
+    pub variance: Option<Vec<f32>>,
+    pub timings: Timings,
+}
+
+/// The class map every planner and grid answer reads: the served model's fitted colour-to-class
+/// rule applied to the composite. The one place the service decides how colours become classes.
+pub fn classify(engine: &Engine, composite: &RgbImage) -> ClassMap {
+    engine.predictor().labels().classify(composite)
+}
+
+/// The label image of a composite in the caller's palette: the model's rule for the 3-class
+/// colours (so it agrees with [`classify`]), nearest palette colour for other palettes, none
+/// for `rgb`.
+pub fn label_image(
+    engine: &Engine,
+    modality: Modality,
+    palette: Option<&Palette>,
+    composite: &RgbImage,
+) -> Result<Option<RgbImage>, InferenceError> {
+    let Some(p) = palette else { return Ok(None) };
+    if modality == Modality::Occupancy {
+        return Ok(Some(classify(engine, composite).to_rgb()));
+    }
+    let labels = mapio::to_labels(composite, p);
+    let (w, h) = (composite.width() as usize, composite.height() as usize);
+    Ok(Some(mapio::labels_to_rgb(&labels, w, h, p)?))
+}
+
+/// Predicts a prepared map for planning: the classes of the composite and, with `spread`, the
+/// variance over noise-perturbed inputs.
+pub async fn predict_classes(
+    engine: &Engine,
+    prepared: &Prepared,
+    spread: Option<Spread>,
+) -> Result<ClassPrediction, InferenceError> {
+    if let Some(Spread::Unobserved(p) | Spread::Everywhere(p)) = &spread {
+        p.validate()?;
+    }
+    let out = inpaint(engine, prepared).await?;
+    let mut timings = out.timings;
+    let variance = match spread {
+        None => None,
+        Some(s) => {
+            let u = match s {
+                Spread::Unobserved(p) => uncertainty(engine, prepared, &p).await?,
+                Spread::Everywhere(p) => uncertainty_raw(engine, prepared, &p).await?,
+            };
+            timings += u.timings;
+            Some(u.variance)
+        }
+    };
+    Ok(ClassPrediction {
+        classes: classify(engine, &out.composite),
+        composite: out.composite,
+        variance,
+        timings,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timings_add_up_field_by_field() {
+        let ms = Duration::from_millis;
+        let a = Timings {
+            queue: ms(2),
+            inference: ms(5),
+        };
+        let mut b = Timings {
+            queue: ms(1),
+            inference: ms(7),
+        };
+        b += a;
+        assert_eq!(b, a + Timings { queue: ms(1), inference: ms(7) });
+        assert_eq!((b.queue, b.inference), (ms(3), ms(12)));
+    }
+
+    #[test]
+    fn uncertainty_limits_are_checked() {
+        let p = |samples, sigma| UncertaintyParams {
+            samples,
+            sigma,
+            seed: 0,
+        };
+        assert!(p(2, 0.05).validate().is_ok());
+        assert!(p(MAX_SAMPLES, MAX_SIGMA).validate().is_ok());
+        assert!(p(1, 0.05).validate().is_err());
+        assert!(p(MAX_SAMPLES + 1, 0.05).validate().is_err());
+        assert!(p(8, 0.0).validate().is_err());
+        assert!(p(8, f32::NAN).validate().is_err());
+    }
 }

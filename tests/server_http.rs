@@ -223,19 +223,19 @@ async fn bad_inputs_get_the_documented_status_and_the_server_keeps_serving() {
             "garbage png",
             post_bytes("/v1/inpaint", "image/png", b"definitely not a png".to_vec()),
             StatusCode::BAD_REQUEST,
-            "malformed",
+            "bad_request",
         ),
         (
             "truncated png",
             post_bytes("/v1/inpaint", "image/png", good[..good.len() / 2].to_vec()),
             StatusCode::BAD_REQUEST,
-            "malformed",
+            "bad_request",
         ),
         (
             "broken json",
             post_bytes("/v1/inpaint", "application/json", b"{\"image\": ".to_vec()),
             StatusCode::BAD_REQUEST,
-            "malformed",
+            "bad_request",
         ),
         (
             "wrong json shape",
@@ -268,7 +268,7 @@ async fn bad_inputs_get_the_documented_status_and_the_server_keeps_serving() {
             "bad base64",
             post_json("/v1/inpaint", &json!({"image": "***"})),
             StatusCode::BAD_REQUEST,
-            "malformed",
+            "bad_request",
         ),
         (
             "wrong content type",
@@ -409,7 +409,7 @@ async fn a_50_mb_body_and_a_decompression_bomb_are_refused() {
     let big = vec![0u8; 50 * 1024 * 1024];
     let (s, _, b) = send(&app, post_bytes("/v1/inpaint", "image/png", big)).await;
     assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE);
-    assert_eq!(error_type(&b), "too_large");
+    assert_eq!(error_type(&b), "payload_too_large");
     // A valid PNG whose header claims 20000 x 20000 pixels: refused before decoding.
     let mut cfg = config();
     cfg.max_pixels = 1000 * 1000;

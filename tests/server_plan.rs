@@ -211,3 +211,23 @@ async fn explore_bad_requests_are_422_with_a_message() {
     .await;
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
 }
+
+#[tokio::test]
+async fn a_walled_off_goal_is_no_path_not_a_validation_error() {
+    let app = app().await;
+    let mut walled = ClassMap::filled(224, 224, Class::Free);
+    for y in 0..224 {
+        walled.set(100, y, Class::Occupied);
+    }
+    let map = b64(&partial_png(&walled, 224));
+    let body = json!({"map": {"image": map}, "robot": {"x": 40, "y": 40}, "goal": {"x": 180, "y": 180},
+                      "prediction": false});
+    let (s, v) = post(&app, "/v1/plan/navigate", body).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
+    assert_eq!(v["error_type"], "no_path", "{v}");
+    // The same map with the goal on the robot's side plans fine.
+    let body = json!({"map": {"image": map}, "robot": {"x": 40, "y": 40}, "goal": {"x": 80, "y": 180},
+                      "prediction": false});
+    let (s, v) = post(&app, "/v1/plan/navigate", body).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+}

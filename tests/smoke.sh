@@ -69,7 +69,7 @@ grep -q '"targets"' "$WORK/exp.out" || fail "explore answer lacks targets"
 
 # Bad input: documented statuses with the JSON error shape, and still serving afterwards.
 check "garbage png -> 400" 400 "$(code "$WORK/e1" --data-binary 'not a png' -H 'content-type: image/png' "$BASE/v1/inpaint")"
-grep -q '"error_type":"malformed"' "$WORK/e1" || fail "garbage png error body"
+grep -q '"error_type":"bad_request"' "$WORK/e1" || fail "garbage png error body"
 check "text body -> 415" 415 "$(code "$WORK/e2" --data-binary 'hi' -H 'content-type: text/plain' "$BASE/v1/inpaint")"
 check "bad rings -> 422" 422 "$(code "$WORK/e3" --data-binary @"$MAP" -H 'content-type: image/png' "$BASE/v1/inpaint?fov_rings=7")"
 head -c $((50 * 1024 * 1024)) /dev/zero >"$WORK/big.bin"

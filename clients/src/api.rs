@@ -1,10 +1,8 @@
 //! Typed HTTP client for the mapmae service, shared by every client binary.
 //!
 //! The clients talk to the server only through its documented HTTP API, exactly as a robot stack
-//! would, so the request types are the server's own (de)serialisable ones (`MapRequest`,
-//! `MaskSpec`, `OccupancyGrid`) and a change in the server's contract breaks this crate at compile
-//! time instead of at run time. The server's response structs are `Serialize`-only, so the replies
-//! are mirrored here; unknown fields are tolerated so that the server may grow its answers.
+//! would, with the server's own wire types (`mapmae::server::wire`) for every request and reply,
+//! so a change in the server's contract breaks this crate at compile time instead of at run time.
 //!
 //! Overload is part of the contract: the server refuses at once with 429 and `Retry-After`
 //! instead of queueing without bound, so every caller needs the same polite retry loop, which
@@ -21,11 +19,10 @@ use serde::{Deserialize, Serialize};
 
 pub use mapmae::mapio::framing::Framing;
 pub use mapmae::mapio::{EffectiveMask, MaskSpec, Modality, OccupancyGrid};
-pub use mapmae::server::error::ErrorBody;
-pub use mapmae::server::payload::MapServerPayload;
+pub use mapmae::server::wire::{ErrorBody, ErrorKind, MapServerPayload};
 
 /// The JSON body of `/v1/inpaint` and `/v1/uncertainty`: the server's own request type.
-pub type MapRequestBody = mapmae::server::payload::MapRequest;
+pub type MapRequestBody = mapmae::server::wire::MapRequest;
 
 /// Where the service listens when started with no arguments.
 pub const DEFAULT_BASE_URL: &str = "http://127.0.0.1:8080";
@@ -44,12 +41,15 @@ pub enum ClientError {
         #[source]
         source: reqwest::Error,
     },
-    #[error("{path}: HTTP {status} ({}): {}", body.error_type, body.error)]
+    #[error("{path}: HTTP {status} ({}): {error}", error_type.map_or("not the API's error shape", ErrorKind::as_str))]
     Status {
         path: String,
         status: u16,
-        /// The server's one error shape; `error_type` is `unparsed` when the body was not it.
-        body: ErrorBody,
+        /// The server's message, or the start of the body when it was not the error shape.
+        error: String,
+        /// The server's error kind; `None` when the body was not the API's error shape (a proxy
+        /// in between, say).
+        error_type: Option<ErrorKind>,
         /// From the `Retry-After` header (seconds form), on 429 and 503.
         retry_after: Option<Duration>,
     },
@@ -74,9 +74,9 @@ impl ClientError {
     }
 
     /// The server's machine-readable error kind (`overloaded`, `validation`, ...).
-    pub fn error_type(&self) -> Option<&str> {
+    pub fn error_type(&self) -> Option<ErrorKind> {
         match self {
-            ClientError::Status { body, .. } => Some(&body.error_type),
+            ClientError::Status { error_type, .. } => *error_type,
             _ => None,
         }
     }
@@ -203,9 +203,8 @@ impl PngQuery {
 }
 
 /// The server's own reply types, so client and server cannot drift apart.
-pub use mapmae::server::payload::GridAnswer;
-pub use mapmae::server::routes::predict::{
-    InpaintResponse, MaskReport, TimingsMs, UncertaintyResponse,
+pub use mapmae::server::wire::{
+    GridAnswer, InpaintResponse, MaskReport, TimingsMs, UncertaintyResponse,
 };
 
 /// A `/v1/inpaint` answer: the server's [`InpaintResponse`] (fields reachable through `Deref`)
@@ -267,10 +266,9 @@ impl UncertaintyReply {
 }
 
 /// `/health`, `/live` and `/info` answers: the server's own types, so the two cannot drift.
-pub use mapmae::server::routes::probe::{
-    Info as InfoReply, Limits as LimitsReply, Status as StatusReply,
+pub use mapmae::server::wire::{
+    Info as InfoReply, Limits as LimitsReply, ModelInfo as ModelInfoReply, Status as StatusReply,
 };
-pub use mapmae::server::ModelInfo as ModelInfoReply;
 
 /// A cheap-to-clone handle on one server. Each clone shares one connection pool; give each
 /// simulated robot its own `MapmaeClient::new` to get its own connection, as real robots have.
@@ -349,14 +347,18 @@ impl MapmaeClient {
         if (200..300).contains(&status) {
             return Ok((bytes, headers));
         }
-        let body = serde_json::from_slice::<ErrorBody>(&bytes).unwrap_or_else(|_| ErrorBody {
-            error: String::from_utf8_lossy(&bytes).chars().take(200).collect(),
-            error_type: "unparsed".into(),
-        });
+        let (error, error_type) = match serde_json::from_slice::<ErrorBody>(&bytes) {
+            Ok(b) => (b.error, Some(b.error_type)),
+            Err(_) => (
+                String::from_utf8_lossy(&bytes).chars().take(200).collect(),
+                None,
+            ),
+        };
         Err(ClientError::Status {
             path: path.to_string(),
             status,
-            body,
+            error,
+            error_type,
             retry_after: parse_retry_after(&headers),
         })
     }
@@ -643,10 +645,8 @@ mod tests {
         ClientError::Status {
             path: "/v1/inpaint".into(),
             status: 429,
-            body: ErrorBody {
-                error: "busy".into(),
-                error_type: "overloaded".into(),
-            },
+            error: "busy".into(),
+            error_type: Some(ErrorKind::Overloaded),
             retry_after,
         }
     }
@@ -740,10 +740,8 @@ mod tests {
         let unavailable = ClientError::Status {
             path: "/".into(),
             status: 503,
-            body: ErrorBody {
-                error: "x".into(),
-                error_type: "unavailable".into(),
-            },
+            error: "x".into(),
+            error_type: Some(ErrorKind::NotReady),
             retry_after: None,
         };
         assert!(!p.should_retry(&unavailable));

@@ -82,6 +82,9 @@ pub enum MapIoError {
     #[error("label {label} at pixel {index} is outside the palette of {len} colours")]
     LabelOutOfPalette { label: u8, index: usize, len: usize },
 
+    #[error("planning needs a labelled map: modality `occupancy` (3-class colours), `binary`, or an occupancy grid, not `{modality}`")]
+    NotLabelled { modality: &'static str },
+
     #[error("unknown modality {text:?}: use one of rgb, semantic, binary, occupancy")]
     UnknownModality { text: String },
 

@@ -37,7 +37,7 @@ impl Default for FrameOptions {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum FramingMode {
     /// One frame, map at its top-left, the rest unknown padding.
@@ -47,14 +47,14 @@ pub enum FramingMode {
 }
 
 /// Top-left corner of a tile in map pixels (it may extend past the map on an axis of < 224).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct TileRect {
     pub x: usize,
     pub y: usize,
 }
 
 /// How a map was framed: serialisable so a response can state it, and all `unframe` needs.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Framing {
     pub mode: FramingMode,
     pub map_width: usize,

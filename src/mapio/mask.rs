@@ -24,24 +24,53 @@ pub const DEFAULT_THRESHOLD: f32 = 1.0;
 /// "patches": [..]}`, `{"mode": "grid", "grid": "1110.../..."}`, `{"mode": "fov_rings", "rings": 2}`,
 /// `{"mode": "pixel_mask", "png": "<base64>"}`, `{"mode": "unknown_cells"}`. Query strings: see
 /// [`MaskSpec::from_str`]. Patch-level variants address the 14x14 grid of one 224x224 frame.
-#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(tag = "mode", rename_all = "snake_case")]
 pub enum MaskSpec {
     /// These patches are visible (where their pixels are known); all others are hidden.
-    Visible { patches: Vec<usize> },
+    Visible {
+        #[schema(schema_with = patches_schema)]
+        patches: Vec<usize>,
+    },
     /// These patches are hidden; all others are visible where known.
-    Masked { patches: Vec<usize> },
+    Masked {
+        #[schema(schema_with = patches_schema)]
+        patches: Vec<usize>,
+    },
     /// 14 rows of 14 characters, '1'/'#' visible, '0'/'.' hidden, rows split by newline or '/'.
-    Grid { grid: String },
+    Grid {
+        #[schema(pattern = r"^([ \t\r]*[\n/])*[ \t\r]*[01#.]{14}[ \t\r]*(([\n/][ \t\r]*)+[01#.]{14}[ \t\r]*){13}([\n/][ \t\r]*)*$")]
+        grid: String,
+    },
     /// The paper's field-of-view expansion: the outer 1..=3 rings of patches hidden.
     #[serde(alias = "fov_ring", alias = "fov")]
-    FovRings { rings: usize },
+    FovRings {
+        #[schema(minimum = 1, maximum = 3)]
+        rings: usize,
+    },
     /// A PNG of the map's size, white (and opaque) = known, base64.
-    PixelMask { png: String },
+    PixelMask {
+        #[schema(format = "map-image")]
+        png: String,
+    },
     /// Predict exactly what the input does not know (unknown occupancy cells, transparent pixels).
     #[serde(alias = "unknown")]
     #[default]
     UnknownCells,
+}
+
+/// Distinct patch indices of the 14x14 grid.
+fn patches_schema() -> utoipa::openapi::schema::Array {
+    use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, SchemaType, Type};
+    ArrayBuilder::new()
+        .items(
+            ObjectBuilder::new()
+                .schema_type(SchemaType::new(Type::Integer))
+                .minimum(Some(0.0))
+                .maximum(Some((GRID * GRID - 1) as f64)),
+        )
+        .unique_items(true)
+        .build()
 }
 
 impl FromStr for MaskSpec {
@@ -260,13 +289,14 @@ pub fn validate_threshold(threshold: f32) -> Result<f32> {
 }
 
 /// The mask actually applied to one 224x224 frame, as the response states it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct EffectiveMask {
     /// Visible patch indices, ascending.
     pub visible: Vec<usize>,
     /// Per frame pixel: known after the request narrowed it (what is pasted back). Not
     /// serialised: it is the size of the image.
     #[serde(skip)]
+    #[schema(ignore)]
     pub known: Vec<bool>,
     /// Fraction of patches hidden from the model.
     pub mask_ratio: f32,

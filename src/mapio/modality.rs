@@ -11,14 +11,14 @@ use serde::{Deserialize, Serialize};
 use super::composite::NEUTRAL_FILL;
 use super::decode::{decode_image, DecodeLimits};
 use super::error::{MapIoError, Result};
-use super::palette::{Palette, DEFAULT_MAX_PALETTE};
+use super::palette::{to_labels, Palette, DEFAULT_MAX_PALETTE};
 use super::MapInput;
-use crate::grid::ClassMap;
+use crate::grid::{Class, ClassMap};
 
 /// Gray level at and above which a binary map pixel is free.
 pub const BINARY_THRESHOLD: u8 = 128;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Modality {
     /// Any picture; no labels, the prediction is returned as colours.
@@ -29,6 +29,18 @@ pub enum Modality {
     Binary,
     /// The 3-class colours of `grid::Class` (also what occupancy grids become).
     Occupancy,
+}
+
+impl Modality {
+    /// The wire name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Modality::Rgb => "rgb",
+            Modality::Semantic => "semantic",
+            Modality::Binary => "binary",
+            Modality::Occupancy => "occupancy",
+        }
+    }
 }
 
 impl FromStr for Modality {
@@ -129,6 +141,28 @@ pub fn map_from_image(
         input: MapInput::new(rgb, known)?,
         palette,
     })
+}
+
+impl DecodedMap {
+    /// The map as the classes a planner reads: the 3-class colours by nearest colour, a binary
+    /// map as free (bright) and occupied (dark). Other modalities carry no classes.
+    pub fn classes(&self) -> Result<ClassMap> {
+        let rgb = &self.input.rgb;
+        match (self.modality, &self.palette) {
+            (Modality::Occupancy, _) => Ok(ClassMap::from_rgb_nearest(rgb)),
+            (Modality::Binary, Some(pal)) => Ok(ClassMap {
+                width: self.input.width(),
+                height: self.input.height(),
+                data: to_labels(rgb, pal)
+                    .iter()
+                    .map(|&l| if l == 0 { Class::Free } else { Class::Occupied })
+                    .collect(),
+            }),
+            (m, _) => Err(MapIoError::NotLabelled {
+                modality: m.as_str(),
+            }),
+        }
+    }
 }
 
 /// An occupancy grid's classes (image space) as a model input in the 3-class colours.

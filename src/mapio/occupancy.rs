@@ -15,17 +15,21 @@ use crate::grid::{Class, ClassMap};
 /// `std_msgs/Header`. `stamp` is kept as opaque JSON because ROS 1 (`secs`, `nsecs`) and ROS 2
 /// (`sec`, `nanosec`) spell it differently and we only echo it; other fields (ROS 1 `seq`) ride
 /// along in `extra` so the header comes back exactly as sent.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
+#[schema(as = GridHeader)]
 pub struct Header {
     #[serde(default)]
     pub frame_id: String,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
     pub stamp: Option<serde_json::Value>,
     #[serde(flatten)]
+    #[schema(ignore)]
     pub extra: serde_json::Map<String, serde_json::Value>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
+#[schema(as = GridPoint)]
 pub struct Point {
     pub x: f64,
     pub y: f64,
@@ -33,7 +37,7 @@ pub struct Point {
     pub z: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Quaternion {
     #[serde(default)]
     pub x: f64,
@@ -80,7 +84,7 @@ impl Quaternion {
 }
 
 /// `geometry_msgs/Pose` of cell (0,0)'s corner.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Pose {
     pub position: Point,
     #[serde(default)]
@@ -88,25 +92,44 @@ pub struct Pose {
 }
 
 /// `nav_msgs/MapMetaData`. Numbers are `f64` so whatever the caller wrote comes back verbatim.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct MapMetaData {
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
     pub map_load_time: Option<serde_json::Value>,
     /// Metres per cell.
+    #[schema(exclusive_minimum = 0.0)]
     pub resolution: f64,
+    #[schema(minimum = 1)]
     pub width: u32,
+    #[schema(minimum = 1)]
     pub height: u32,
     #[serde(default)]
     pub origin: Pose,
 }
 
 /// `nav_msgs/OccupancyGrid`: `data[gy * width + gx]`, grid row `gy = 0` at the bottom.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct OccupancyGrid {
     #[serde(default)]
     pub header: Header,
     pub info: MapMetaData,
+    /// `info.width * info.height` cells, -1 unknown or 0..=100.
+    #[schema(schema_with = cells_schema)]
     pub data: Vec<i8>,
+}
+
+/// Cell values: -1 (unknown) or 0..=100.
+fn cells_schema() -> utoipa::openapi::schema::Array {
+    use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, SchemaType, Type};
+    ArrayBuilder::new()
+        .items(
+            ObjectBuilder::new()
+                .schema_type(SchemaType::new(Type::Integer))
+                .minimum(Some(-1.0))
+                .maximum(Some(100.0)),
+        )
+        .build()
 }
 
 /// Cell value meaning "unknown".
@@ -179,7 +202,7 @@ impl OccupancyGrid {
 }
 
 /// How cell values encode occupancy.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Convention {
     /// 0/1 when no value exceeds 1, else 0..100. A 0..100 grid holding only 0s and 1s (1 %
@@ -211,11 +234,13 @@ impl Convention {
 /// Thresholds on p = value / 100, map_server's trinary rule: occupied if p > `occupied`, free
 /// if p < `free`, otherwise unknown. With the defaults (0.65, 0.196) that is 66..=100 occupied,
 /// 0..=19 free, 20..=65 unknown (so they are predicted, not trusted).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Thresholds {
     #[serde(default = "default_occupied")]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub occupied: f64,
     #[serde(default = "default_free")]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub free: f64,
     #[serde(default)]
     pub convention: Convention,

@@ -22,7 +22,8 @@
 //! - **KMeans-U**: k-means (k = number of robots) over the reachable unexplored cells; the
 //!   targets are the clusters' medoid cells, assigned to robots by [`super::assign`].
 //! - **KMeans-U2**: as KMeans-U over the reachable unexplored cells plus the explored free cells
-//!   whose variance is above `variance_threshold` (default 0: "non-zero variance").
+//!   whose variance is above `variance_threshold`; without one, above the `variance_quantile`
+//!   (default 0.9: the top 10 % most uncertain pixels) of the map's variance.
 //! - **KMeans-R**: KMeans-U until the centres have stabilised; from then on (phase `Return`) every
 //!   robot heads for the map centre: robots are assigned to the `n` reachable non-blocked cells
 //!   nearest the map centre, so they gather there without sharing a cell. Done when every robot
@@ -50,8 +51,10 @@ use std::collections::VecDeque;
 pub const MAX_ROBOTS: usize = 64;
 /// Candidates beyond this are thinned before clustering.
 pub const MAX_KMEANS_POINTS: usize = 16_384;
+/// KMeans-U2 without a threshold: the top 10 % most uncertain pixels count as uncertain.
+pub const DEFAULT_VARIANCE_QUANTILE: f32 = 0.9;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 pub enum ExploreAlgorithm {
     #[serde(rename = "lawnmower")]
     Lawnmower,
@@ -63,7 +66,7 @@ pub enum ExploreAlgorithm {
     KMeansU2,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ExplorePhase {
     #[default]
@@ -82,7 +85,11 @@ pub struct ExploreParams {
     pub kmeans_tol: f64,
     /// Largest centre move, in pixels, that still counts as stable.
     pub stable_tol: f64,
-    pub variance_threshold: f32,
+    /// KMeans-U2: explored free cells whose variance exceeds this join the candidates; `None`
+    /// takes the `variance_quantile` of the map's variance.
+    pub variance_threshold: Option<f32>,
+    /// KMeans-U2's default threshold rule, in (0, 1).
+    pub variance_quantile: f32,
     /// Robot-to-target cost; `PathLength` plans on the explored map with unknown as free and no
     /// inflation.
     pub distance: AssignDistance,
@@ -97,7 +104,8 @@ impl Default for ExploreParams {
             kmeans_max_iter: 100,
             kmeans_tol: 1e-3,
             stable_tol: 1.0,
-            variance_threshold: 0.0,
+            variance_threshold: None,
+            variance_quantile: DEFAULT_VARIANCE_QUANTILE,
             distance: AssignDistance::Euclidean,
         }
     }
@@ -133,6 +141,8 @@ pub struct ExploreDecision {
     pub centre_shift: Option<f64>,
     /// Cells the strategy considered (clustered, or pending in strips).
     pub candidates: usize,
+    /// KMeans-U2: the variance threshold this step used.
+    pub variance_threshold: Option<f32>,
 }
 
 impl ExploreParams {
@@ -150,13 +160,24 @@ impl ExploreParams {
                 self.stable_tol
             )));
         }
-        if !self.variance_threshold.is_finite() {
+        if let Some(t) = self.variance_threshold.filter(|t| !t.is_finite()) {
             return Err(PlanError::invalid(format!(
-                "variance_threshold must be finite, got {}",
-                self.variance_threshold
+                "variance_threshold must be finite, got {t}"
+            )));
+        }
+        let q = self.variance_quantile;
+        if !(q.is_finite() && q > 0.0 && q < 1.0) {
+            return Err(PlanError::invalid(format!(
+                "variance_quantile {q} must be in (0, 1)"
             )));
         }
         self.kmeans(1).validate()
+    }
+
+    /// KMeans-U2's threshold on this map's variance.
+    fn variance_cut(&self, variance: &[f32]) -> f32 {
+        self.variance_threshold
+            .unwrap_or_else(|| quantile(variance, self.variance_quantile))
     }
 
     fn kmeans(&self, k: usize) -> KMeansParams {
@@ -169,8 +190,29 @@ impl ExploreParams {
     }
 }
 
+/// The `q` quantile of the finite values (nearest rank), 0 when there are none.
+fn quantile(values: &[f32], q: f32) -> f32 {
+    let mut v: Vec<f32> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f32::total_cmp);
+    v[((v.len() - 1) as f32 * q).round() as usize]
+}
+
 impl ExploreState {
+    /// Everything a step checks, so that a caller can refuse a bad step before computing the
+    /// variance KMeans-U2 needs (which is the one thing not checked without it).
+    pub fn validate_before_variance(&self, params: &ExploreParams) -> Result<(), PlanError> {
+        params.validate(self.known.width, self.known.height)?;
+        self.check(params, false)
+    }
+
     pub fn validate(&self, params: &ExploreParams) -> Result<(), PlanError> {
+        self.check(params, true)
+    }
+
+    fn check(&self, params: &ExploreParams, need_variance: bool) -> Result<(), PlanError> {
         check_map("known map", &self.known)?;
         let (w, h) = (self.known.width, self.known.height);
         check_len("explored mask", self.explored.len(), w * h)?;
@@ -204,7 +246,7 @@ impl ExploreState {
                     v[i]
                 )));
             }
-        } else if params.algorithm == ExploreAlgorithm::KMeansU2 {
+        } else if need_variance && params.algorithm == ExploreAlgorithm::KMeansU2 {
             return Err(PlanError::invalid("kmeans_u2 needs a per-pixel variance"));
         }
         if params.algorithm == ExploreAlgorithm::Lawnmower && self.robots.len() > w {
@@ -278,13 +320,19 @@ pub fn explore_step(
     params.validate(w, h)?;
     state.validate(params)?;
     let blocked: Vec<bool> = (0..w * h).map(|i| state.is_blocked(i)).collect();
-    match params.algorithm {
+    let cut = match (params.algorithm, &state.variance) {
+        (ExploreAlgorithm::KMeansU2, Some(v)) => Some(params.variance_cut(v)),
+        _ => None,
+    };
+    let mut d = match params.algorithm {
         ExploreAlgorithm::Lawnmower => lawnmower_step(state, params, &blocked),
         ExploreAlgorithm::KMeansR if state.phase == ExplorePhase::Return => {
             return_step(state, params, &blocked, state.prev_centres.clone(), None)
         }
-        _ => kmeans_step(state, params, &blocked),
-    }
+        _ => kmeans_step(state, params, &blocked, cut),
+    }?;
+    d.variance_threshold = cut;
+    Ok(d)
 }
 
 fn lawnmower_step(
@@ -346,6 +394,7 @@ fn lawnmower_step(
         phase: ExplorePhase::Explore,
         centre_shift: None,
         candidates: pending_total,
+        variance_threshold: None,
     })
 }
 
@@ -353,19 +402,16 @@ fn kmeans_step(
     state: &ExploreState,
     params: &ExploreParams,
     blocked: &[bool],
+    variance_cut: Option<f32>,
 ) -> Result<ExploreDecision, PlanError> {
     let (w, h) = (state.known.width, state.known.height);
     let reach = reachable(blocked, w, h, &state.robots);
-    let u2 = params.algorithm == ExploreAlgorithm::KMeansU2;
-    let variance = state.variance.as_deref();
+    let uncertain = |i: usize| match (variance_cut, state.variance.as_deref()) {
+        (Some(cut), Some(v)) => state.known.data[i] == Class::Free && v[i] > cut,
+        _ => false,
+    };
     let mut candidates: Vec<Cell> = (0..w * h)
-        .filter(|&i| {
-            reach[i]
-                && (!state.explored[i]
-                    || (u2
-                        && state.known.data[i] == Class::Free
-                        && variance.is_some_and(|v| v[i] > params.variance_threshold)))
-        })
+        .filter(|&i| reach[i] && (!state.explored[i] || uncertain(i)))
         .map(|i| Cell::from_index(i, w))
         .filter(|c| !state.robots.contains(c))
         .collect();
@@ -387,6 +433,7 @@ fn kmeans_step(
             phase: ExplorePhase::Explore,
             centre_shift: None,
             candidates: 0,
+            variance_threshold: None,
         });
     }
     let clusters = kmeans(&candidates, &params.kmeans(state.robots.len()))?;
@@ -413,6 +460,7 @@ fn kmeans_step(
         phase: ExplorePhase::Explore,
         centre_shift: shift,
         candidates: total,
+        variance_threshold: None,
     })
 }
 
@@ -482,6 +530,7 @@ fn return_step(
         phase: ExplorePhase::Return,
         centre_shift: None,
         candidates: candidates.unwrap_or(0),
+        variance_threshold: None,
     })
 }
 
@@ -588,14 +637,14 @@ mod tests {
         let u = explore_step(&s, &params()).unwrap();
         let p2 = ExploreParams {
             algorithm: ExploreAlgorithm::KMeansU2,
-            variance_threshold: 0.1,
+            variance_threshold: Some(0.1),
             ..params()
         };
         let u2 = explore_step(&s, &p2).unwrap();
         // 36 variance cells minus the two robot cells.
         assert_eq!(u2.candidates, u.candidates + 34);
         let strict = ExploreParams {
-            variance_threshold: 0.6,
+            variance_threshold: Some(0.6),
             ..p2
         };
         assert_eq!(explore_step(&s, &strict).unwrap().candidates, u.candidates);
@@ -605,6 +654,34 @@ mod tests {
             ..s
         };
         assert!(explore_step(&no_var, &p2).is_err());
+        assert!(no_var.validate_before_variance(&p2).is_ok());
+    }
+
+    #[test]
+    fn kmeans_u2_defaults_to_the_top_decile_of_the_variance() {
+        let mut s = state(vec![Cell::new(2, 2)]);
+        // Variance rising with x: the 0.9 quantile cuts at x = 54 of 0..60.
+        s.variance = Some((0..60 * 30).map(|i| (i % 60) as f32).collect());
+        let p = ExploreParams {
+            algorithm: ExploreAlgorithm::KMeansU2,
+            ..params()
+        };
+        let d = explore_step(&s, &p).unwrap();
+        assert_eq!(d.variance_threshold, Some(53.0));
+        let explicit = ExploreParams {
+            variance_threshold: Some(53.0),
+            ..p
+        };
+        assert_eq!(explore_step(&s, &explicit).unwrap().candidates, d.candidates);
+        let u = explore_step(&s, &params()).unwrap();
+        assert_eq!(u.variance_threshold, None);
+        for q in [0.0, 1.0, f32::NAN] {
+            let bad = ExploreParams {
+                variance_quantile: q,
+                ..p
+            };
+            assert!(s.validate_before_variance(&bad).is_err(), "{q}");
+        }
     }
 
     #[test]
@@ -722,7 +799,7 @@ mod tests {
         };
         assert!(explore_step(&ok, &nan).is_err());
         let nan_var = ExploreParams {
-            variance_threshold: f32::NAN,
+            variance_threshold: Some(f32::NAN),
             ..p
         };
         assert!(explore_step(&ok, &nan_var).is_err());

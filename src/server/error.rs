@@ -5,21 +5,12 @@
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
+pub use super::wire::{ErrorBody, ErrorKind};
 use crate::engine::EngineError;
+use crate::inference::InferenceError;
 use crate::mapio::MapIoError;
 use crate::planning::PlanError;
-
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct ErrorBody {
-    /// What went wrong and what to send instead.
-    pub error: String,
-    /// Machine-readable kind: malformed, too_large, unsupported_media_type, validation,
-    /// unauthorized, not_found, overloaded, unavailable, timeout, internal.
-    pub error_type: String,
-}
 
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum ApiError {
@@ -31,10 +22,14 @@ pub enum ApiError {
     UnsupportedMediaType(String),
     #[error("{0}")]
     Validation(String),
+    #[error("{0}")]
+    NoPath(String),
     #[error("missing or wrong API key: send `Authorization: Bearer <key>`")]
     Unauthorized,
     #[error("{0}")]
     NotFound(String),
+    #[error("{0}")]
+    MethodNotAllowed(String),
     #[error("{message}")]
     Overloaded { message: String, retry_after_s: u64 },
     #[error("{0}")]
@@ -51,9 +46,10 @@ impl ApiError {
             ApiError::Malformed(_) => StatusCode::BAD_REQUEST,
             ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            ApiError::Validation(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::Validation(_) | ApiError::NoPath(_) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
+            ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::Overloaded { .. } => StatusCode::TOO_MANY_REQUESTS,
             ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Timeout(_) => StatusCode::GATEWAY_TIMEOUT,
@@ -61,18 +57,20 @@ impl ApiError {
         }
     }
 
-    pub fn kind(&self) -> &'static str {
+    pub fn kind(&self) -> ErrorKind {
         match self {
-            ApiError::Malformed(_) => "malformed",
-            ApiError::TooLarge(_) => "too_large",
-            ApiError::UnsupportedMediaType(_) => "unsupported_media_type",
-            ApiError::Validation(_) => "validation",
-            ApiError::Unauthorized => "unauthorized",
-            ApiError::NotFound(_) => "not_found",
-            ApiError::Overloaded { .. } => "overloaded",
-            ApiError::Unavailable(_) => "unavailable",
-            ApiError::Timeout(_) => "timeout",
-            ApiError::Internal(_) => "internal",
+            ApiError::Malformed(_) => ErrorKind::BadRequest,
+            ApiError::TooLarge(_) => ErrorKind::PayloadTooLarge,
+            ApiError::UnsupportedMediaType(_) => ErrorKind::UnsupportedMediaType,
+            ApiError::Validation(_) => ErrorKind::Validation,
+            ApiError::NoPath(_) => ErrorKind::NoPath,
+            ApiError::Unauthorized => ErrorKind::Unauthorized,
+            ApiError::NotFound(_) => ErrorKind::NotFound,
+            ApiError::MethodNotAllowed(_) => ErrorKind::MethodNotAllowed,
+            ApiError::Overloaded { .. } => ErrorKind::Overloaded,
+            ApiError::Unavailable(_) => ErrorKind::NotReady,
+            ApiError::Timeout(_) => ErrorKind::Timeout,
+            ApiError::Internal(_) => ErrorKind::Internal,
         }
     }
 
@@ -92,7 +90,7 @@ impl IntoResponse for ApiError {
         }
         let body = ErrorBody {
             error: self.to_string(),
-            error_type: self.kind().to_string(),
+            error_type: self.kind(),
         };
         let mut resp = (status, Json(body)).into_response();
         if let ApiError::Overloaded { retry_after_s, .. } = &self {
@@ -132,6 +130,37 @@ impl From<EngineError> for ApiError {
 
 impl From<PlanError> for ApiError {
     fn from(e: PlanError) -> Self {
-        ApiError::Validation(e.to_string())
+        match e {
+            PlanError::NoPath { .. } => ApiError::NoPath(e.to_string()),
+            _ => ApiError::Validation(e.to_string()),
+        }
+    }
+}
+
+impl From<InferenceError> for ApiError {
+    fn from(e: InferenceError) -> Self {
+        match e {
+            InferenceError::Map(m) => m.into(),
+            InferenceError::Engine(e) => e.into(),
+            InferenceError::Params(m) => ApiError::Validation(m),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planning::Cell;
+
+    #[test]
+    fn the_planners_no_path_is_its_own_kind() {
+        let no_path = ApiError::from(PlanError::NoPath {
+            start: Cell::new(1, 1),
+            goal: Cell::new(5, 5),
+        });
+        assert_eq!(no_path.kind(), ErrorKind::NoPath);
+        assert_eq!(no_path.status(), StatusCode::UNPROCESSABLE_ENTITY);
+        let blocked = ApiError::from(PlanError::GoalBlocked(Cell::new(5, 5)));
+        assert_eq!(blocked.kind(), ErrorKind::Validation);
     }
 }

@@ -9,6 +9,7 @@ pub mod openapi;
 pub mod payload;
 pub mod routes;
 pub mod state;
+pub mod wire;
 
 use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::middleware::{self, Next};

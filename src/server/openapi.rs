@@ -1,11 +1,12 @@
-//! The OpenAPI document, generated from the handlers' annotations; `openapi.yaml` at the
-//! repository root is this document, kept current by a test.
+//! The OpenAPI document, generated from the handlers' annotations and the wire types;
+//! `openapi.yaml` at the repository root is this document, kept current by a test.
 
+use utoipa::openapi::schema::{AllOfBuilder, ObjectBuilder, OneOfBuilder, Schema, SchemaType, Type};
+use utoipa::openapi::RefOr;
 use utoipa::OpenApi;
 
-use super::error::ErrorBody;
-use super::payload::{GridAnswer, MapRequest, MapServerPayload};
 use super::routes::{plan, predict, probe};
+use super::wire;
 
 #[derive(OpenApi)]
 #[openapi(
@@ -26,24 +27,26 @@ use super::routes::{plan, predict, probe};
         probe::metrics,
     ),
     components(schemas(
-        ErrorBody,
-        MapRequest,
-        MapServerPayload,
-        GridAnswer,
-        predict::InpaintResponse,
-        predict::UncertaintyResponse,
-        predict::MaskReport,
-        predict::TimingsMs,
-        plan::NavigateRequest,
-        plan::NavigateResponse,
-        plan::ExploreRequest,
-        plan::ExploreResponse,
-        plan::CellXY,
-        plan::Coords,
-        plan::UncertaintyOptions,
-        probe::Status,
-        probe::Info,
-        probe::Limits,
+        wire::ErrorBody,
+        wire::ErrorKind,
+        wire::MapRequest,
+        wire::MapServerPayload,
+        wire::OccupancyRequest,
+        wire::GridAnswer,
+        wire::InpaintResponse,
+        wire::UncertaintyResponse,
+        wire::MaskReport,
+        wire::TimingsMs,
+        wire::NavigateRequest,
+        wire::NavigateResponse,
+        wire::ExploreRequest,
+        wire::ExploreResponse,
+        wire::Coords,
+        wire::UncertaintyOptions,
+        wire::Status,
+        wire::Info,
+        wire::Limits,
+        wire::ModelInfo,
     )),
     tags(
         (name = "predict", description = "Inpainting and uncertainty"),
@@ -53,8 +56,51 @@ use super::routes::{plan, predict, probe};
 )]
 pub struct ApiDoc;
 
+/// Request objects that take exactly one map source, and the sources they take. JSON Schema
+/// states "exactly one" as a `oneOf` whose branches each require one source to be present and
+/// not null; the derive cannot, so it is added to the generated component.
+const ONE_SOURCE: &[(&str, &[(&str, Type)])] = &[
+    (
+        "MapRequest",
+        &[
+            ("image", Type::String),
+            ("occupancy_grid", Type::Object),
+            ("map_server", Type::Object),
+        ],
+    ),
+    (
+        "OccupancyRequest",
+        &[("occupancy_grid", Type::Object), ("map_server", Type::Object)],
+    ),
+];
+
+fn exactly_one_source(doc: &mut utoipa::openapi::OpenApi) {
+    let Some(components) = doc.components.as_mut() else {
+        return;
+    };
+    for (name, sources) in ONE_SOURCE {
+        let Some(schema) = components.schemas.remove(*name) else {
+            continue;
+        };
+        let mut one_of = OneOfBuilder::new();
+        for (field, ty) in *sources {
+            one_of = one_of.item(
+                ObjectBuilder::new()
+                    .property(*field, ObjectBuilder::new().schema_type(SchemaType::new(ty.clone())))
+                    .required(*field),
+            );
+        }
+        let combined: Schema = AllOfBuilder::new().item(schema).item(one_of).into();
+        components
+            .schemas
+            .insert(name.to_string(), RefOr::T(combined));
+    }
+}
+
 pub fn document() -> utoipa::openapi::OpenApi {
-    ApiDoc::openapi()
+    let mut doc = ApiDoc::openapi();
+    exactly_one_source(&mut doc);
+    doc
 }
 
 /// The document as YAML, exactly as committed in `openapi.yaml`.

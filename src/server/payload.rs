@@ -1,60 +1,16 @@
-//! The map part of every request body: how a caller hands us a map (an image, a ROS
-//! OccupancyGrid, or a map_server YAML + image pair) and how we answer in the same terms.
-
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
+//! Reading the map part of a request body ([`MapRequest`], defined in the wire types) and
+//! answering in the caller's own terms (a grid for a grid, a map_server pair for a pair).
 
 use super::error::ApiError;
+use super::wire::{GridAnswer, MapRequest, MapServerPayload};
 use crate::grid::ClassMap;
 use crate::mapio::map_server::{load_map_server, write_map_server};
 use crate::mapio::modality::map_from_classes;
-use crate::mapio::occupancy::{Thresholds, ToGridOptions};
+use crate::mapio::occupancy::ToGridOptions;
 use crate::mapio::{
-    decode_map, encode, grid_to_classes, DecodeLimits, DecodedMap, MaskSpec, Modality,
-    ModalityOptions, OccupancyGrid, Palette,
+    self, decode_map, encode, grid_to_classes, DecodeLimits, DecodedMap, MaskSpec, Modality,
+    ModalityOptions, OccupancyGrid, Palette, PrepareOptions, Prepared,
 };
-
-/// A map_server pair: the YAML text and the image file (PGM or PNG), base64.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct MapServerPayload {
-    pub yaml: String,
-    /// Base64 of the PGM/PNG the YAML's `image` names.
-    pub image: String,
-}
-
-/// The map and how to read it. Exactly one of `image`, `occupancy_grid`, `map_server`.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct MapRequest {
-    /// Base64 PNG or PGM (a `data:` URL is fine). Fully transparent pixels are unknown.
-    pub image: Option<String>,
-    /// A `nav_msgs/OccupancyGrid` as JSON (-1 unknown, 0..100; grid row 0 at the bottom).
-    #[schema(value_type = Option<Object>)]
-    pub occupancy_grid: Option<OccupancyGrid>,
-    pub map_server: Option<MapServerPayload>,
-    /// How to read `image`: rgb, semantic, binary or occupancy (3-class colours, the default).
-    #[schema(value_type = Option<String>, example = "occupancy")]
-    pub modality: Option<Modality>,
-    /// Semantic label colours as `#rrggbb`; default: the distinct visible colours.
-    pub palette: Option<Vec<String>>,
-    /// Which patches the model sees; default `{"mode": "unknown_cells"}`.
-    #[schema(value_type = Option<Object>, example = json!({"mode": "fov_rings", "rings": 2}))]
-    pub mask: Option<MaskSpec>,
-    /// Known-pixel fraction a patch needs to be visible, in (0, 1]; default 1.
-    pub threshold: Option<f32>,
-    /// Occupancy thresholds for grids (percent; ROS map_server trinary defaults).
-    #[schema(value_type = Option<Object>)]
-    pub thresholds: Option<Thresholds>,
-    /// Uncertainty only: samples (2..=32, default 8).
-    pub n: Option<usize>,
-    /// Uncertainty only: noise standard deviation in unit pixel range (default 0.05, max 0.5).
-    pub sigma: Option<f32>,
-    /// Uncertainty only: noise seed (default 0); same request + seed = same answer.
-    pub seed: Option<u64>,
-    /// Uncertainty only: also return the variance as a JSON array (it is always in `variance_f32`).
-    #[serde(default)]
-    pub variance_as_array: bool,
-}
 
 /// A decoded request map, with what is needed to answer in the caller's format.
 pub struct LoadedMap {
@@ -63,9 +19,40 @@ pub struct LoadedMap {
     pub from_map_server: bool,
 }
 
+/// A request map decoded and cut into model frames.
+pub struct Loaded {
+    pub map: LoadedMap,
+    pub prepared: Prepared,
+}
+
 impl MapRequest {
     pub fn mask(&self) -> MaskSpec {
         self.mask.clone().unwrap_or_default()
+    }
+
+    /// Decodes the map (`raw`: a bare-image body read with these options) and frames it for the
+    /// model under `mask`.
+    pub fn prepare(
+        &self,
+        limits: &DecodeLimits,
+        raw: Option<&[u8]>,
+        mask: &MaskSpec,
+    ) -> Result<Loaded, ApiError> {
+        let map = match raw {
+            Some(bytes) => LoadedMap {
+                decoded: self.decode_image(bytes, limits)?,
+                grid: None,
+                from_map_server: false,
+            },
+            None => self.load(limits)?,
+        };
+        let opts = PrepareOptions {
+            threshold: self.threshold.unwrap_or(mapio::mask::DEFAULT_THRESHOLD),
+            limits: *limits,
+            ..PrepareOptions::default()
+        };
+        let prepared = mapio::prepare(&map.decoded.input, mask, &opts)?;
+        Ok(Loaded { map, prepared })
     }
 
     pub fn load(&self, limits: &DecodeLimits) -> Result<LoadedMap, ApiError> {
@@ -114,7 +101,10 @@ impl MapRequest {
         limits: &DecodeLimits,
     ) -> Result<DecodedMap, ApiError> {
         let palette = match &self.palette {
-            Some(list) => Some(Palette::parse_hex_list(&list.join(","))?),
+            Some(list) => {
+                let hex: Vec<&str> = list.iter().map(|c| c.0.as_str()).collect();
+                Some(Palette::parse_hex_list(&hex.join(","))?)
+            }
             None => None,
         };
         let opts = ModalityOptions {
@@ -128,16 +118,6 @@ impl MapRequest {
             limits,
         )?)
     }
-}
-
-/// The predicted map in the caller's own format when it came as a grid.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct GridAnswer {
-    /// Same header and info (georeferencing unchanged); observed cells bit-identical.
-    #[schema(value_type = Option<Object>)]
-    pub occupancy_grid: Option<OccupancyGrid>,
-    /// For map_server input: the YAML and the PGM (254 free / 0 occupied / 205 unknown), base64.
-    pub map_server: Option<MapServerPayload>,
 }
 
 pub fn grid_answer(

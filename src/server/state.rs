@@ -11,33 +11,10 @@ use tokio::sync::Semaphore;
 
 use super::config::ServerConfig;
 use super::error::ApiError;
+pub use super::wire::ModelInfo;
 use crate::engine::Engine;
 use crate::inference::Timings;
 use crate::mapio::DecodeLimits;
-
-/// Facts about the served model, for `/info` and the responses.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
-pub struct ModelInfo {
-    pub id: String,
-    /// Where it was loaded from.
-    pub source: String,
-    /// sha256 of model.safetensors (empty for baselines).
-    pub sha256: String,
-    pub learned: bool,
-    /// Licence of the weights being served.
-    pub licence: String,
-    /// True for random (untrained) weights: predictions are noise.
-    pub untrained: bool,
-    #[schema(value_type = Option<Object>)]
-    pub config: Option<crate::model::MaeConfig>,
-    pub parameters: Option<usize>,
-    /// Offsets of the colour-to-class rule (free, occupied, outside) fitted for this model
-    /// (`labels.json`, see `mapmae::labels`); all zero is nearest-colour labelling. Every
-    /// class map the service returns is labelled with it (read from the predictor; this copy
-    /// is what `/info` reports).
-    #[serde(default)]
-    pub label_bias: [f32; 3],
-}
 
 pub struct AppState {
     pub engine: Engine,

@@ -1,76 +1,20 @@
-//! Request and reply shapes of `/v1/plan/navigate` and `/v1/plan/explore` as the studies send
-//! them. The server's request structs only deserialize, so they are mirrored here field for
-//! field (the server refuses unknown fields, which keeps the two in step: a renamed field is a
-//! 422 in the integration tests, not a silently ignored option). Optional fields are left out
-//! when `None` so the server's documented defaults apply.
+//! The planning calls the studies make, over HTTP with the shared retry policy. The bodies and
+//! replies are the server's own wire types (`mapmae::server::wire`), so a renamed field breaks
+//! this crate at compile time; optional fields left `None` are not sent, so the server's
+//! documented defaults apply.
 
-use mapmae::planning::{Cell, CostmapParams, ExploreAlgorithm, ExplorePhase, Point, UnknownPolicy};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::de::DeserializeOwned;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
-use crate::api::{with_retry, MapRequestBody, MapmaeClient, RetryPolicy};
+pub use mapmae::server::wire::{
+    Coords, ExploreRequest as ExploreBody, ExploreResponse as ExploreReply,
+    NavigateRequest as NavigateBody, NavigateResponse as NavigateReply,
+};
+
+use crate::api::{with_retry, ErrorKind, MapRequestBody, MapmaeClient, RetryPolicy};
 use crate::ClientError;
-
-#[derive(Debug, Clone, Serialize)]
-pub struct NavigateBody {
-    pub map: MapRequestBody,
-    pub robot: Cell,
-    pub goal: Cell,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub prediction: Option<bool>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub unknown_policy: Option<UnknownPolicy>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub costmap: Option<CostmapParams>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub max_step: Option<usize>,
-    pub include_prediction: bool,
-    pub include_costmap: bool,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-pub struct NavigateReply {
-    pub path: Vec<Cell>,
-    pub path_length: f64,
-    pub path_cost: f64,
-    pub waypoint: Cell,
-    pub waypoint_index: usize,
-    /// goal | max_step | frontier
-    pub limit: String,
-    pub reached: bool,
-    pub prediction_used: bool,
-    pub prediction_png: Option<String>,
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub struct ExploreBody {
-    pub map: MapRequestBody,
-    pub robots: Vec<Cell>,
-    pub algorithm: ExploreAlgorithm,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub footprint: Option<usize>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub seed: Option<u64>,
-    pub prev_centres: Vec<Point>,
-    pub phase: ExplorePhase,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub predict: Option<bool>,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-pub struct ExploreReply {
-    pub targets: Vec<Cell>,
-    pub centres: Vec<Point>,
-    pub stabilised: bool,
-    pub done: bool,
-    pub phase: ExplorePhase,
-    pub candidates: usize,
-    /// Composite of the observed and the predicted classes, PNG base64.
-    pub prediction_png: Option<String>,
-    pub explored_fraction: f64,
-}
 
 /// POSTs with the shared retry policy: a study that shares the server with other clients waits
 /// out 429s instead of failing a long run.
@@ -109,21 +53,16 @@ pub async fn inpaint(
     post(client, "/v1/inpaint", body).await
 }
 
-/// True when the server refused a navigation step because no route exists (a 422 carrying the
-/// planner's no-path message), which ends a run as a failure rather than an error.
+/// True when the server refused a navigation step because no route exists, which ends a run
+/// as a failure rather than an error.
 pub fn is_no_path(e: &ClientError) -> bool {
-    match e {
-        ClientError::Status { status, body, .. } => {
-            *status == 422 && body.error.starts_with("no path from")
-        }
-        _ => false,
-    }
+    e.error_type() == Some(ErrorKind::NoPath)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::api::ErrorBody;
+    use mapmae::planning::{Cell, ExploreAlgorithm, ExplorePhase};
 
     #[test]
     fn optional_fields_are_left_to_the_server() {
@@ -131,10 +70,12 @@ mod tests {
             map: MapRequestBody::default(),
             robot: Cell::new(1, 2),
             goal: Cell::new(3, 4),
+            coords: Coords::Image,
             prediction: Some(false),
             unknown_policy: None,
             costmap: None,
             max_step: Some(32),
+            uncertainty: None,
             include_prediction: false,
             include_costmap: false,
         };
@@ -142,41 +83,42 @@ mod tests {
         assert_eq!(v["robot"], serde_json::json!({"x": 1, "y": 2}));
         assert_eq!(v["max_step"], 32);
         assert!(v.get("unknown_policy").is_none() && v.get("costmap").is_none());
+        assert_eq!(v["map"], serde_json::json!({}));
         let e = ExploreBody {
             map: MapRequestBody::default(),
             robots: vec![Cell::new(5, 6)],
+            coords: Coords::Image,
             algorithm: ExploreAlgorithm::KMeansU2,
             footprint: Some(48),
             seed: None,
+            stable_tol: None,
+            variance_threshold: None,
+            variance_quantile: None,
+            distance: None,
             prev_centres: vec![],
             phase: ExplorePhase::Explore,
+            uncertainty: None,
             predict: Some(true),
         };
         let v = serde_json::to_value(&e).unwrap();
         assert_eq!(v["algorithm"], "kmeans_u2");
         assert_eq!(v["phase"], "explore");
-        assert!(v.get("seed").is_none());
+        assert!(v.get("seed").is_none() && v.get("variance_quantile").is_none());
+        let back: ExploreBody = serde_json::from_value(v).unwrap();
+        assert_eq!(back, e);
     }
 
     #[test]
-    fn only_the_planners_no_path_422_counts_as_no_path() {
-        let status = |status: u16, msg: &str| ClientError::Status {
+    fn only_the_no_path_kind_counts_as_no_path() {
+        let status = |status: u16, kind: Option<ErrorKind>| ClientError::Status {
             path: "/v1/plan/navigate".into(),
             status,
-            body: ErrorBody {
-                error: msg.into(),
-                error_type: "validation".into(),
-            },
+            error: "no path from (1, 1) to (5, 5)".into(),
+            error_type: kind,
             retry_after: None,
         };
-        assert!(is_no_path(&status(
-            422,
-            "no path from (1, 1) to (5, 5): every route is blocked under the chosen costmap"
-        )));
-        assert!(!is_no_path(&status(
-            422,
-            "goal (5, 5) is an observed occupied or outside cell"
-        )));
-        assert!(!is_no_path(&status(500, "no path from x")));
+        assert!(is_no_path(&status(422, Some(ErrorKind::NoPath))));
+        assert!(!is_no_path(&status(422, Some(ErrorKind::Validation))));
+        assert!(!is_no_path(&status(502, None)));
     }
 }

@@ -4,16 +4,9 @@ use axum::extract::State;
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
-
 use crate::server::error::{ApiError, ErrorBody};
-use crate::server::state::{ModelInfo, SharedState};
-
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct Status {
-    pub status: String,
-}
+use crate::server::state::SharedState;
+use crate::server::wire::{Info, Limits, ProbeStatus, Status};
 
 /// Readiness: 200 only after the warm-up forward and until shutdown begins.
 #[utoipa::path(get, path = "/health", tag = "probe",
@@ -21,7 +14,7 @@ pub struct Status {
 pub async fn health(State(st): State<SharedState>) -> Response {
     if st.engine.is_ready() {
         Json(Status {
-            status: "ready".into(),
+            status: ProbeStatus::Ready,
         })
         .into_response()
     } else {
@@ -33,35 +26,8 @@ pub async fn health(State(st): State<SharedState>) -> Response {
 #[utoipa::path(get, path = "/live", tag = "probe", responses((status = 200, body = Status)))]
 pub async fn live() -> Json<Status> {
     Json(Status {
-        status: "alive".into(),
+        status: ProbeStatus::Alive,
     })
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct Limits {
-    pub workers: usize,
-    pub max_batch: usize,
-    pub max_concurrent: usize,
-    pub queue_depth: usize,
-    pub payload_limit: usize,
-    pub max_pixels: u64,
-    pub request_timeout_ms: u64,
-    pub max_uncertainty_samples: usize,
-    pub max_uncertainty_sigma: f32,
-    pub max_robots: usize,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct Info {
-    pub service: String,
-    pub version: String,
-    pub model: ModelInfo,
-    pub limits: Limits,
-    pub api_key_required: bool,
-    pub uptime_s: f64,
-    /// Current queue length.
-    pub queued: usize,
-    pub ready: bool,
 }
 
 /// The served model (id, checksum, licence, config), the limits and the version.
@@ -80,7 +46,7 @@ pub async fn info(State(st): State<SharedState>) -> Json<Info> {
             payload_limit: c.payload_limit,
             max_pixels: c.max_pixels,
             request_timeout_ms: c.request_timeout_ms,
-            max_uncertainty_samples: crate::inference::MAX_SAMPLES.min(c.max_batch),
+            max_uncertainty_samples: crate::inference::MAX_SAMPLES,
             max_uncertainty_sigma: crate::inference::MAX_SIGMA,
             max_robots: crate::planning::explore::MAX_ROBOTS,
         },

@@ -1,0 +1,281 @@
+//! `/v1/plan/navigate` and `/v1/plan/explore`: one stateless planning step each. The planner's
+//! own types (`Cell`, `Point`, `UnknownPolicy`, ...) travel as they serialise; their schemas,
+//! which the planner does not carry, are stated here with the limits the planner enforces.
+
+use serde::{Deserialize, Serialize};
+use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, OneOfBuilder, Schema, SchemaType, Type};
+use utoipa::openapi::RefOr;
+use utoipa::ToSchema;
+
+use super::map::{MapRequest, TimingsMs};
+use crate::planning::costmap::{MAX_COST_FACTOR, MAX_INFLATION_RADIUS};
+use crate::planning::{
+    AssignDistance, Cell, CostmapParams, ExploreAlgorithm, ExplorePhase, Point, UnknownPolicy,
+    WaypointLimit,
+};
+
+/// Which way `y` runs in the request's cells: `image` (row 0 at the top, the default) or
+/// `grid` (ROS OccupancyGrid rows, row 0 at the bottom).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Coords {
+    #[default]
+    Image,
+    Grid,
+}
+
+/// The noise-perturbation settings used when a step needs uncertainty.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct UncertaintyOptions {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 2, maximum = 32)]
+    pub n: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 0.5)]
+    pub sigma: Option<f32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct NavigateRequest {
+    /// The robot's current knowledge: unknown pixels (transparent, or unknown grid cells) are
+    /// what it has not observed.
+    pub map: MapRequest,
+    #[schema(schema_with = cell_schema)]
+    pub robot: Cell,
+    #[schema(schema_with = cell_schema)]
+    pub goal: Cell,
+    #[serde(default)]
+    pub coords: Coords,
+    /// Use the model's prediction of unobserved cells (default true).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub prediction: Option<bool>,
+    /// How unobserved cells are costed; default `{"kind": "predicted"}` with prediction,
+    /// `{"kind": "free"}` without. `predicted_with_penalty` also computes the uncertainty.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(schema_with = unknown_policy_schema)]
+    pub unknown_policy: Option<UnknownPolicy>,
+    /// Inflation and cost shape (pixels); `unknown` inside it is ignored in favour of `unknown_policy`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(schema_with = costmap_schema)]
+    pub costmap: Option<CostmapParams>,
+    /// Most moves in this step (default 16).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1)]
+    pub max_step: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<UncertaintyOptions>,
+    /// Return the predicted map (class colours, PNG base64).
+    #[serde(default)]
+    pub include_prediction: bool,
+    /// Return the Nav2 costmap (0..252 free/inflated, 253 inscribed, 254 lethal, 255 unknown) as a grey PNG, base64.
+    #[serde(default)]
+    pub include_costmap: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct NavigateResponse {
+    #[schema(schema_with = cells_schema)]
+    pub path: Vec<Cell>,
+    pub path_length: f64,
+    pub path_cost: f64,
+    /// Where to move in this step: `path[..=waypoint_index]`.
+    #[schema(schema_with = cell_schema)]
+    pub waypoint: Cell,
+    pub waypoint_index: usize,
+    /// Why the waypoint is there: goal, max_step or frontier.
+    #[schema(schema_with = limit_schema)]
+    pub limit: WaypointLimit,
+    pub reached: bool,
+    pub prediction_used: bool,
+    #[schema(schema_with = unknown_policy_schema)]
+    pub unknown_policy: UnknownPolicy,
+    pub prediction_png: Option<String>,
+    pub costmap_png: Option<String>,
+    pub timings_ms: TimingsMs,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ExploreRequest {
+    /// The team's merged knowledge; unknown pixels are unexplored.
+    pub map: MapRequest,
+    #[schema(schema_with = robots_schema)]
+    pub robots: Vec<Cell>,
+    #[serde(default)]
+    pub coords: Coords,
+    pub algorithm: ExploreAlgorithm,
+    /// Sensor footprint side in pixels (default 48 = 3x3 patches); at most the map's shorter side.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1)]
+    pub footprint: Option<usize>,
+    /// k-means seed (default 0).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Largest centre move in pixels that still counts as stable (default 1).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0)]
+    pub stable_tol: Option<f64>,
+    /// KMeans-U2: explored cells whose variance exceeds this join the clustering. Default: the
+    /// `variance_quantile` of the map's variance.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub variance_threshold: Option<f32>,
+    /// KMeans-U2 default threshold rule (default 0.9: the top 10 % most uncertain).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, exclusive_maximum = 1.0)]
+    pub variance_quantile: Option<f32>,
+    /// Robot-to-target cost (default euclidean).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(schema_with = distance_schema)]
+    pub distance: Option<AssignDistance>,
+    /// The `centres` of the previous step's answer (empty on the first step).
+    #[serde(default)]
+    #[schema(schema_with = prev_centres_schema)]
+    pub prev_centres: Vec<Point>,
+    /// The `phase` of the previous step's answer.
+    #[serde(default)]
+    pub phase: ExplorePhase,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<UncertaintyOptions>,
+    /// Predict the whole map and return it (default true; KMeans-U2 predicts regardless).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub predict: Option<bool>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ExploreResponse {
+    /// One target per robot, in the robots' order.
+    #[schema(schema_with = cells_schema)]
+    pub targets: Vec<Cell>,
+    #[schema(schema_with = points_schema)]
+    pub centres: Vec<Point>,
+    pub assignment: Vec<Option<usize>>,
+    pub stabilised: bool,
+    pub done: bool,
+    pub phase: ExplorePhase,
+    pub centre_shift: Option<f64>,
+    pub candidates: usize,
+    /// Composite of observed and predicted classes (PNG base64), when predicted.
+    pub prediction_png: Option<String>,
+    /// Fraction of pixels observed.
+    pub explored_fraction: f64,
+    /// KMeans-U2: the variance threshold the step used.
+    pub variance_threshold: Option<f32>,
+    pub timings_ms: TimingsMs,
+}
+
+fn number(min: f64, max: Option<f64>) -> ObjectBuilder {
+    ObjectBuilder::new()
+        .schema_type(SchemaType::new(Type::Number))
+        .minimum(Some(min))
+        .maximum(max)
+}
+
+fn cell_object() -> ObjectBuilder {
+    let coord = || {
+        ObjectBuilder::new()
+            .schema_type(SchemaType::new(Type::Integer))
+            .minimum(Some(0.0))
+    };
+    ObjectBuilder::new()
+        .schema_type(SchemaType::new(Type::Object))
+        .property("x", coord())
+        .property("y", coord())
+        .required("x")
+        .required("y")
+}
+
+fn point_object() -> ObjectBuilder {
+    let coord = || ObjectBuilder::new().schema_type(SchemaType::new(Type::Number));
+    ObjectBuilder::new()
+        .schema_type(SchemaType::new(Type::Object))
+        .property("x", coord())
+        .property("y", coord())
+        .required("x")
+        .required("y")
+}
+
+/// A pixel cell `{x, y}`.
+fn cell_schema() -> Schema {
+    cell_object().into()
+}
+
+fn cells_schema() -> Schema {
+    ArrayBuilder::new().items(cell_object()).into()
+}
+
+/// 1..=64 robots (the planner's team limit).
+fn robots_schema() -> Schema {
+    ArrayBuilder::new()
+        .items(cell_object())
+        .min_items(Some(1))
+        .max_items(Some(crate::planning::MAX_ROBOTS))
+        .into()
+}
+
+fn points_schema() -> Schema {
+    ArrayBuilder::new().items(point_object()).into()
+}
+
+fn prev_centres_schema() -> Schema {
+    ArrayBuilder::new()
+        .items(point_object())
+        .max_items(Some(crate::planning::MAX_ROBOTS))
+        .into()
+}
+
+fn strings(values: &[&str]) -> ObjectBuilder {
+    ObjectBuilder::new()
+        .schema_type(SchemaType::new(Type::String))
+        .enum_values(Some(values.iter().copied()))
+}
+
+fn distance_schema() -> Schema {
+    strings(&["euclidean", "path_length"]).into()
+}
+
+fn limit_schema() -> Schema {
+    strings(&["goal", "max_step", "frontier"]).into()
+}
+
+/// `{"kind": free | lethal | predicted}` or `{"kind": "predicted_with_penalty", threshold, penalty}`.
+fn unknown_policy_schema() -> Schema {
+    let plain = ObjectBuilder::new()
+        .schema_type(SchemaType::new(Type::Object))
+        .property(
+            "kind",
+            strings(&["free", "lethal", "predicted"]),
+        )
+        .required("kind");
+    let penalty = ObjectBuilder::new()
+        .schema_type(SchemaType::new(Type::Object))
+        .property(
+            "kind",
+            strings(&["predicted_with_penalty"]),
+        )
+        .property("threshold", ObjectBuilder::new().schema_type(SchemaType::new(Type::Number)))
+        .property("penalty", number(0.0, Some(MAX_COST_FACTOR as f64)))
+        .required("kind")
+        .required("threshold")
+        .required("penalty");
+    OneOfBuilder::new()
+        .item(RefOr::T(plain.into()))
+        .item(RefOr::T(penalty.into()))
+        .into()
+}
+
+/// Costmap shape; every field optional (defaults: no inscribed ring, inflation 3 px).
+fn costmap_schema() -> Schema {
+    let radius = || number(0.0, Some(MAX_INFLATION_RADIUS as f64));
+    ObjectBuilder::new()
+        .schema_type(SchemaType::new(Type::Object))
+        .property("inscribed_radius", radius())
+        .property("inflation_radius", radius())
+        .property("inflation_weight", number(0.0, Some(MAX_COST_FACTOR as f64)))
+        .property("cost_scaling", number(0.0, None))
+        .property("unknown", unknown_policy_schema())
+        .into()
+}
