@@ -121,12 +121,10 @@ impl MapPredictor for MaePredictor {
             for c in 0..3 {
                 let (m, s) = (imaging::IMAGENET_MEAN[c], imaging::IMAGENET_STD[c]);
                 for i in 0..hw {
-                    // Unknown pixels inside a visible patch get the dataset mean, i.e. zero
-                    // after normalisation: the most neutral value the model knows.
                     let v = if item.known[i] {
                         item.pixels[c * hw + i]
                     } else {
-                        m
+                        imaging::UNKNOWN_FILL[c]
                     };
                     data.push((v - m) / s);
                 }

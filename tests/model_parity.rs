@@ -2,7 +2,7 @@
 //! fixture (tests/fixtures/gen_parity.py), plus the checkpoint and visible-set error paths.
 
 use candle_core::{DType, Device, Tensor};
-use mapmae::model::{weights, Mae, MaeConfig, ModelError};
+use mapmae::model::{weights, Kernels, Mae, MaeConfig, Mode, ModelError};
 use std::collections::HashMap;
 use std::path::PathBuf;
 
@@ -155,27 +155,24 @@ fn latent_matches_hf_last_hidden_state_up_to_token_order() {
     }
 }
 
+/// The fused CPU kernels are an optimisation, not a second model: candle's reference ops on the
+/// same weights give the same logits, and each path still matches Hugging Face.
 #[test]
-fn loss_matches_hf() {
-    let (model, fx) = load();
-    let out = model
-        .forward_noise(&fx["pixel_values"], &noise_rows(&fx), 0.75)
-        .unwrap();
-    let visible: Vec<Vec<usize>> = out
-        .mask
-        .iter()
-        .map(|m| (0..m.len()).filter(|&j| m[j] == 0.0).collect())
-        .collect();
-    let loss: f32 = model
-        .loss(&fx["pixel_values"], &out.logits, &visible)
-        .unwrap()
-        .to_scalar()
-        .unwrap();
-    let hf: f32 = fx["loss"].to_vec1::<f32>().unwrap()[0];
-    assert!(
-        (loss - hf).abs() < 1e-5 * hf.abs().max(1.0),
-        "loss {loss} vs HF {hf}"
+fn fused_kernels_and_candle_ops_agree() {
+    let (fused, fx) = load();
+    assert_eq!(
+        fused.kernels(),
+        Kernels::select(Mode::Inference, &Device::Cpu)
     );
+    assert_ne!(fused.kernels(), Kernels::candle(Mode::Inference));
+    let reference = fused.clone().with_kernels(Kernels::candle(Mode::Inference));
+    let sets = rows_i64(&fx["visible_k5"]);
+    let a = fused.forward(&fx["pixel_values"], &sets).unwrap();
+    let b = reference.forward(&fx["pixel_values"], &sets).unwrap();
+    let d = max_abs_diff(&a, &b);
+    assert!(d < 1e-5, "fused and candle logits differ by {d}");
+    let d = max_abs_diff(&b, &fx["logits_k5"]);
+    assert!(d < 1e-5, "candle-op logits differ from HF by {d}");
 }
 
 #[test]
@@ -284,12 +281,11 @@ fn random_checkpoints_round_trip_through_the_loader() {
 /// (config.json + model.safetensors) holding also `pixel_values.safetensors` from
 /// tests/fixtures/gen_hf_base_inputs.py; checks Hugging Face's own integration expectation.
 #[test]
-fn real_vit_mae_base_matches_hf_expectation_when_available() {
-    let Ok(dir) = std::env::var("MAPMAE_VIT_MAE_BASE_DIR") else {
-        eprintln!("MAPMAE_VIT_MAE_BASE_DIR not set: skipping the real-checkpoint check");
-        return;
-    };
-    let dir = PathBuf::from(dir);
+#[ignore = "needs MAPMAE_VIT_MAE_BASE_DIR (a local facebook/vit-mae-base); run with --ignored"]
+fn real_vit_mae_base_matches_hf_expectation() {
+    let dir = std::env::var("MAPMAE_VIT_MAE_BASE_DIR")
+        .map(PathBuf::from)
+        .expect("MAPMAE_VIT_MAE_BASE_DIR must name a local facebook/vit-mae-base directory");
     let model = Mae::load_dir(&dir, &Device::Cpu).unwrap();
     let inputs =
         candle_core::safetensors::load(dir.join("pixel_values.safetensors"), &Device::Cpu).unwrap();

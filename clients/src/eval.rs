@@ -4,7 +4,7 @@
 //!
 //! Per map and scheme: the visible patches are drawn (fixed seed, stream = map index, so every
 //! predictor sees identical masks), the pixels of hidden patches are withheld (set to the
-//! ImageNet mean, never shown), the predictor fills the map, its output is labelled by the
+//! unknown-pixel fill, never shown), the predictor fills the map, its output is labelled by the
 //! predictor's [`LabelRule`] (nearest class colour unless the model ships a fitted
 //! `labels.json`) and the known pixels are pasted back. Then
 //! - mIoU and pixel accuracy over the hidden pixels ("masked") and over the whole map ("full"),
@@ -24,7 +24,7 @@ use crate::scoring::{self, LabelScores, ScoringError};
 use crate::train::{FootprintWalk, MaskScheme, TrainError};
 use mapmae::grid::{ClassMap, PatchGrid};
 use mapmae::labels::LabelRule;
-use mapmae::model::imaging::IMAGENET_MEAN;
+use mapmae::model::imaging::UNKNOWN_FILL;
 use mapmae::predictor::{MapPredictor, PredictError, PredictInput};
 
 #[derive(Debug, thiserror::Error)]
@@ -183,7 +183,7 @@ pub fn masked_input(map: &ClassMap, visible: Vec<usize>, known: Vec<bool>) -> Pr
             pixels[ch * hw + i] = if known[i] {
                 rgb[ch] as f32 / 255.0
             } else {
-                IMAGENET_MEAN[ch]
+                UNKNOWN_FILL[ch]
             };
         }
     }
@@ -546,7 +546,7 @@ mod tests {
         let input = masked_input(&halves(), a.0.clone(), a.1.clone());
         for (i, &k) in a.1.iter().enumerate() {
             if !k {
-                assert_eq!(input.pixels[i], IMAGENET_MEAN[0], "hidden pixel {i} leaks");
+                assert_eq!(input.pixels[i], UNKNOWN_FILL[0], "hidden pixel {i} leaks");
             }
         }
     }

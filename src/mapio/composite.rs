@@ -7,7 +7,7 @@ use super::error::{MapIoError, Result};
 /// Colour given to unknown pixels in the model input: the ImageNet mean (0.485, 0.456, 0.406)
 /// x 255, rounded. The MAE normalises by that mean, so these pixels enter the network as zeros,
 /// the least informative value it knows, instead of a colour that looks like a map class.
-pub const NEUTRAL_FILL: [u8; 3] = [124, 116, 104];
+pub const NEUTRAL_FILL: [u8; 3] = crate::model::imaging::UNKNOWN_FILL_RGB;
 
 fn check(what: &'static str, w: usize, h: usize, got: &RgbImage) -> Result<()> {
     let (gw, gh) = (got.width() as usize, got.height() as usize);

@@ -1,8 +1,9 @@
 //! Exact-erf GELU, vectorised. candle's `gelu_erf` calls libm's scalar `erf` per element, which
-//! costs ~75 ms per ViT-L forward on 2 cores (mae-spec §5); this op evaluates erf with a
-//! branch-free polynomial (Abramowitz & Stegun 7.1.26, |error| < 1.5e-7) and a polynomial `exp`,
-//! so the compiler vectorises the loop (AVX2+FMA when the CPU has it, chosen at run time).
-//! Training uses candle's own op, which has a backward pass; this one is inference only.
+//! costs ~75 ms per ViT-L forward on 2 cores; this op evaluates erf with a branch-free
+//! polynomial (Abramowitz & Stegun 7.1.26, |error| < 1.5e-7) and a polynomial `exp`, so the
+//! compiler vectorises the loop, with AVX2+FMA when the CPU has them ([`Simd`], detected once
+//! when a model is built). Training uses candle's own op, which has a backward pass; this one
+//! is inference only.
 
 use candle_core::{CpuStorage, CustomOp1, Layout, Shape, Tensor};
 use rayon::prelude::*;
@@ -48,29 +49,54 @@ unsafe fn gelu_slice_avx2(src: &[f32], dst: &mut [f32]) {
     gelu_slice_generic(src, dst)
 }
 
-fn gelu_slice(src: &[f32], dst: &mut [f32]) {
+/// The instruction set the vectorised GELU is compiled for. Only [`Simd::detect`] can name
+/// AVX2+FMA, so holding that value proves the CPU has them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Simd(Level);
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Level {
+    Baseline,
     #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports the features the function was compiled for.
-            unsafe { gelu_slice_avx2(src, dst) };
-            return;
+    Avx2Fma,
+}
+
+impl Simd {
+    /// What the compile target guarantees; always safe to run.
+    pub const BASELINE: Simd = Simd(Level::Baseline);
+
+    /// The best level this CPU supports.
+    pub fn detect() -> Simd {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                return Simd(Level::Avx2Fma);
+            }
+        }
+        Simd::BASELINE
+    }
+
+    fn gelu_slice(self, src: &[f32], dst: &mut [f32]) {
+        match self.0 {
+            Level::Baseline => gelu_slice_generic(src, dst),
+            // SAFETY: `Avx2Fma` is only built by `detect`, after checking both features.
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx2Fma => unsafe { gelu_slice_avx2(src, dst) },
         }
     }
-    gelu_slice_generic(src, dst)
 }
 
 /// Applies GELU to a contiguous f32 buffer, in chunks across the rayon pool.
-pub fn gelu_f32(src: &[f32]) -> Vec<f32> {
+pub fn gelu_f32(src: &[f32], simd: Simd) -> Vec<f32> {
     let mut dst = vec![0f32; src.len()];
     const CHUNK: usize = 16 * 1024;
     dst.par_chunks_mut(CHUNK)
         .zip(src.par_chunks(CHUNK))
-        .for_each(|(d, s)| gelu_slice(s, d));
+        .for_each(|(d, s)| simd.gelu_slice(s, d));
     dst
 }
 
-struct FastGelu;
+struct FastGelu(Simd);
 
 impl CustomOp1 for FastGelu {
     fn name(&self) -> &'static str {
@@ -90,36 +116,38 @@ impl CustomOp1 for FastGelu {
             Some((a, b)) => &src[a..b],
             None => candle_core::bail!("fast-gelu-erf needs a contiguous input"),
         };
-        Ok((CpuStorage::F32(gelu_f32(src)), layout.shape().clone()))
+        Ok((
+            CpuStorage::F32(gelu_f32(src, self.0)),
+            layout.shape().clone(),
+        ))
     }
 }
 
-/// GELU with the fast kernel on CPU f32, candle's exact op elsewhere (GPU, other dtypes).
-pub fn gelu(x: &Tensor) -> candle_core::Result<Tensor> {
-    if x.device().is_cpu() && x.dtype() == candle_core::DType::F32 {
-        x.contiguous()?.apply_op1_no_bwd(&FastGelu)
-    } else {
-        x.gelu_erf()
-    }
+/// GELU of a CPU f32 tensor with the vectorised kernel at `simd`.
+pub fn gelu(x: &Tensor, simd: Simd) -> candle_core::Result<Tensor> {
+    x.contiguous()?.apply_op1_no_bwd(&FastGelu(simd))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// Both the detected level and the baseline one (what a CPU without AVX2 runs).
     #[test]
     fn matches_libm_erf_gelu() {
-        let xs: Vec<f32> = (-4000..=4000).map(|i| i as f32 * 0.003).collect();
-        let ys = gelu_f32(&xs);
-        let mut worst = 0f64;
-        for (&x, &y) in xs.iter().zip(&ys) {
-            let x64 = x as f64;
-            let exact = 0.5 * x64 * (1.0 + libm::erf(x64 / std::f64::consts::SQRT_2));
-            worst = worst.max((exact - y as f64).abs());
+        for simd in [Simd::detect(), Simd::BASELINE] {
+            let xs: Vec<f32> = (-4000..=4000).map(|i| i as f32 * 0.003).collect();
+            let ys = gelu_f32(&xs, simd);
+            let mut worst = 0f64;
+            for (&x, &y) in xs.iter().zip(&ys) {
+                let x64 = x as f64;
+                let exact = 0.5 * x64 * (1.0 + libm::erf(x64 / std::f64::consts::SQRT_2));
+                worst = worst.max((exact - y as f64).abs());
+            }
+            assert!(worst < 1e-6, "{simd:?}: max abs error {worst}");
+            // Saturation far out: GELU(x) -> x for large x, -> 0 for very negative x.
+            let far = gelu_f32(&[30.0, -30.0, 0.0], simd);
+            assert_eq!(far, vec![30.0, 0.0, 0.0], "{simd:?}");
         }
-        assert!(worst < 1e-6, "max abs error {worst}");
-        // Saturation far out: GELU(x) -> x for large x, -> 0 for very negative x.
-        let far = gelu_f32(&[30.0, -30.0, 0.0]);
-        assert_eq!(far, vec![30.0, 0.0, 0.0]);
     }
 }

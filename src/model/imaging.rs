@@ -8,6 +8,18 @@ use image::RgbImage;
 pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
 pub const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
 
+/// The unit-RGB value of every unknown pixel before the forward: the ImageNet mean, which the
+/// normalisation maps to zero, the least informative input the network knows, instead of a
+/// colour that looks like a map class.
+pub const UNKNOWN_FILL: [f32; 3] = IMAGENET_MEAN;
+
+/// [`UNKNOWN_FILL`] as an 8-bit colour (rounded), for the images that carry model inputs.
+pub const UNKNOWN_FILL_RGB: [u8; 3] = [
+    (UNKNOWN_FILL[0] * 255.0 + 0.5) as u8,
+    (UNKNOWN_FILL[1] * 255.0 + 0.5) as u8,
+    (UNKNOWN_FILL[2] * 255.0 + 0.5) as u8,
+];
+
 /// Normalised (C, H, W) values of one image, `(rgb / 255 - mean) / std`.
 pub fn normalise(img: &RgbImage) -> Vec<f32> {
     let (w, h) = (img.width() as usize, img.height() as usize);
@@ -132,5 +144,15 @@ mod tests {
         let u = denormalise_unit(&t).unwrap();
         let data = u.flatten_all().unwrap().to_vec1::<f32>().unwrap();
         assert_eq!(unit_chw_to_rgb(&data, 3, 2), img);
+    }
+
+    /// The 8-bit fill is the unit fill rounded: within half a step of zero once normalised.
+    #[test]
+    fn the_unknown_fill_enters_the_network_as_zero() {
+        assert_eq!(UNKNOWN_FILL_RGB, [124, 116, 104]);
+        let img = RgbImage::from_pixel(1, 1, image::Rgb(UNKNOWN_FILL_RGB));
+        for (c, v) in normalise(&img).into_iter().enumerate() {
+            assert!(v.abs() <= 0.5 / 255.0 / IMAGENET_STD[c], "channel {c}: {v}");
+        }
     }
 }

@@ -1,5 +1,5 @@
-//! Inference kernels for CPU f32 that candle's generic ops pay extra for (mae-spec §5 lists the
-//! costs): a linear layer with the bias folded into the GEMM (`dst = bias; dst += x * W^T`),
+//! Inference kernels for CPU f32 that candle's generic ops pay extra for (the README's
+//! benchmark section gives the costs): a linear layer with the bias folded into the GEMM (`dst = bias; dst += x * W^T`),
 //! and attention that reads q, k and v straight out of the fused qkv matrix by stride and
 //! writes each head's output in place, so no head split, transpose or `contiguous()` copy
 //! happens, and the (sequence, head) pairs run in parallel with one single-threaded GEMM each
@@ -22,17 +22,10 @@ fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> candle_core::Res
     }
 }
 
-fn parallelism() -> Parallelism {
-    let n = candle_core::utils::get_num_threads();
-    if n > 1 {
-        Parallelism::Rayon(n)
-    } else {
-        Parallelism::None
-    }
+/// `x (n, in) -> x W^T + b`, W in PyTorch's (out, in) layout, the GEMM split over `threads`.
+pub struct LinearOp {
+    pub threads: usize,
 }
-
-/// `x (n, in) -> x W^T + b`, W in PyTorch's (out, in) layout.
-pub struct LinearOp;
 
 impl CustomOp3 for LinearOp {
     fn name(&self) -> &'static str {
@@ -86,7 +79,11 @@ impl CustomOp3 for LinearOp {
                     false,
                     false,
                     false,
-                    parallelism(),
+                    if self.threads > 1 {
+                        Parallelism::Rayon(self.threads)
+                    } else {
+                        Parallelism::None
+                    },
                 )
             };
         }

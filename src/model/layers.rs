@@ -6,8 +6,9 @@
 //! by length, so equal-length sequences still share one batched matmul).
 
 use super::error::{ModelError, Result};
-use super::gelu;
-use candle_core::{DType, Tensor, D};
+use super::gelu::{self, Simd};
+use super::kernels::{AttentionOp, LinearOp};
+use candle_core::{Device, Tensor, D};
 use candle_nn::{Init, VarBuilder};
 
 /// Whether ops must be differentiable (training) or may use fused inference kernels.
@@ -15,6 +16,46 @@ use candle_nn::{Init, VarBuilder};
 pub enum Mode {
     Inference,
     Training,
+}
+
+/// Which implementation runs each op, chosen once when a model is built, so a forward never
+/// re-inspects the device, the CPU's features or the environment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Kernels {
+    mode: Mode,
+    /// Threads of the fused linear and attention CPU kernels; `None` runs candle's ops.
+    fused: Option<usize>,
+    /// The vectorised GELU at this level; `None` runs candle's `gelu_erf`.
+    gelu: Option<Simd>,
+}
+
+impl Kernels {
+    /// The fastest correct choice for `mode` on `device`. The hand-written kernels are CPU f32
+    /// and forward-only, so training and other devices get candle's ops. `MAPMAE_CANDLE_OPS`
+    /// (any value) swaps the fused linear and attention kernels for candle's, to time one
+    /// against the other.
+    pub fn select(mode: Mode, device: &Device) -> Kernels {
+        let cpu_inference = mode == Mode::Inference && device.is_cpu();
+        Kernels {
+            mode,
+            fused: (cpu_inference && std::env::var_os("MAPMAE_CANDLE_OPS").is_none())
+                .then(candle_core::utils::get_num_threads),
+            gelu: cpu_inference.then(Simd::detect),
+        }
+    }
+
+    /// candle's ops only, in `mode`: the reference the fused kernels are tested against.
+    pub fn candle(mode: Mode) -> Kernels {
+        Kernels {
+            mode,
+            fused: None,
+            gelu: None,
+        }
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
 }
 
 /// Fetches a tensor and checks its shape, so a bad checkpoint names the tensor and both shapes.
@@ -48,7 +89,8 @@ fn checkpoint_error(e: candle_core::Error, name: String, expected: &[usize]) -> 
 
 const INIT_STD: f64 = 0.02;
 
-fn normal() -> Init {
+/// ViT-MAE's initialisation of the tokens and embeddings a fresh model creates.
+pub(crate) fn normal_init() -> Init {
     Init::Randn {
         mean: 0.0,
         stdev: INIT_STD,
@@ -77,13 +119,15 @@ impl Linear {
         Ok(x.matmul(&self.weight.t()?)?.broadcast_add(&self.bias)?)
     }
 
-    /// Same result; on CPU f32 in inference mode the bias is folded into the GEMM.
-    pub fn forward_mode(&self, x: &Tensor, mode: Mode) -> Result<Tensor> {
-        if mode == Mode::Inference && fast_path(x) {
-            let x = x.contiguous()?;
-            return Ok(x.apply_op3_no_bwd(&self.weight, &self.bias, &super::kernels::LinearOp)?);
+    /// Same result; with the fused kernels the bias is folded into the GEMM.
+    pub fn forward_with(&self, x: &Tensor, kernels: Kernels) -> Result<Tensor> {
+        match kernels.fused {
+            Some(threads) => {
+                let x = x.contiguous()?;
+                Ok(x.apply_op3_no_bwd(&self.weight, &self.bias, &LinearOp { threads })?)
+            }
+            None => self.forward(x),
         }
-        self.forward(x)
     }
 }
 
@@ -152,13 +196,6 @@ pub struct Span {
     pub len: usize,
 }
 
-/// Whether the hand-written CPU kernels apply (f32 on the CPU, weights contiguous).
-fn fast_path(x: &Tensor) -> bool {
-    x.device().is_cpu()
-        && x.dtype() == DType::F32
-        && std::env::var_os("MAPMAE_CANDLE_OPS").is_none()
-}
-
 impl Block {
     /// Loads the Hugging Face ViT layer names (`attention.attention.query`, ...).
     pub fn load(vb: &VarBuilder, width: usize, heads: usize, mlp: usize, eps: f64) -> Result<Self> {
@@ -183,28 +220,27 @@ impl Block {
     }
 
     /// x: (tokens, width); `spans` partition the rows into sequences.
-    pub fn forward(&self, x: &Tensor, spans: &[Span], mode: Mode) -> Result<Tensor> {
+    pub fn forward(&self, x: &Tensor, spans: &[Span], kernels: Kernels) -> Result<Tensor> {
+        let mode = kernels.mode;
         let h = self.norm1.forward(x, mode)?;
-        let qkv = self.qkv.forward_mode(&h, mode)?;
+        let qkv = self.qkv.forward_with(&h, kernels)?;
         let head_dim = self.width / self.heads;
-        let att = if mode == Mode::Inference && fast_path(&qkv) {
-            qkv.contiguous()?
-                .apply_op1_no_bwd(&super::kernels::AttentionOp {
-                    spans: spans.to_vec(),
-                    heads: self.heads,
-                    head_dim,
-                })?
-        } else {
-            attention(&qkv, spans, self.heads, head_dim, mode)?
+        let att = match kernels.fused {
+            Some(_) => qkv.contiguous()?.apply_op1_no_bwd(&AttentionOp {
+                spans: spans.to_vec(),
+                heads: self.heads,
+                head_dim,
+            })?,
+            None => attention(&qkv, spans, self.heads, head_dim, mode)?,
         };
-        let x = (x + self.out.forward_mode(&att, mode)?)?;
+        let x = (x + self.out.forward_with(&att, kernels)?)?;
         let h = self.norm2.forward(&x, mode)?;
-        let h = self.fc1.forward_mode(&h, mode)?;
-        let h = match mode {
-            Mode::Inference => gelu::gelu(&h)?,
-            Mode::Training => h.gelu_erf()?,
+        let h = self.fc1.forward_with(&h, kernels)?;
+        let h = match kernels.gelu {
+            Some(simd) => gelu::gelu(&h, simd)?,
+            None => h.gelu_erf()?,
         };
-        Ok((&x + self.fc2.forward_mode(&h, mode)?)?)
+        Ok((&x + self.fc2.forward_with(&h, kernels)?)?)
     }
 }
 
@@ -261,13 +297,4 @@ fn attention(
         return Ok(outs.pop().expect("one element"));
     }
     Ok(Tensor::cat(&outs, 0)?)
-}
-
-/// Zero-dimension guard used by callers that build empty token sets.
-pub fn zeros(rows: usize, width: usize, like: &Tensor) -> Result<Tensor> {
-    Ok(Tensor::zeros((rows, width), DType::F32, like.device())?)
-}
-
-pub(crate) fn normal_init() -> Init {
-    normal()
 }

@@ -1,4 +1,4 @@
-//! The ViT-MAE forward pass with an explicit visible-patch set per image (mae-spec §3).
+//! The ViT-MAE forward pass with an explicit visible-patch set per image.
 //!
 //! The output depends only on the *set* of visible patches (positions are added before the
 //! gather, the encoder is permutation-equivariant, and the decoder restores patch order), so
@@ -7,7 +7,7 @@
 
 use super::config::MaeConfig;
 use super::error::{ModelError, Result};
-use super::layers::{get, normal_init, Block, LayerNorm, Linear, Mode, Span};
+use super::layers::{get, normal_init, Block, Kernels, LayerNorm, Linear, Mode, Span};
 use super::weights::sincos_table;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{Init, VarBuilder};
@@ -18,7 +18,7 @@ use std::path::Path;
 pub struct Mae {
     cfg: MaeConfig,
     device: Device,
-    mode: Mode,
+    kernels: Kernels,
     patch_embed: Linear,
     cls_token: Tensor,
     pos_embed: Tensor,
@@ -123,9 +123,9 @@ impl Mae {
         let decoder_norm = LayerNorm::load(&dec.pp("decoder_norm"), dd, eps)?;
         let decoder_pred = Linear::load(&dec.pp("decoder_pred"), dd, cfg.patch_dim())?;
         Ok(Mae {
+            kernels: Kernels::select(mode, &device),
             cfg,
             device,
-            mode,
             patch_embed,
             cls_token,
             pos_embed,
@@ -146,6 +146,17 @@ impl Mae {
 
     pub fn device(&self) -> &Device {
         &self.device
+    }
+
+    pub fn kernels(&self) -> Kernels {
+        self.kernels
+    }
+
+    /// The same weights run by other kernels, e.g. [`Kernels::candle`] as the reference the
+    /// fused CPU kernels are checked against.
+    pub fn with_kernels(mut self, kernels: Kernels) -> Self {
+        self.kernels = kernels;
+        self
     }
 
     /// Checks one visible set and returns it sorted.
@@ -245,9 +256,9 @@ impl Mae {
         let order = Tensor::from_vec(order, n, &self.device)?;
         let mut x = src.index_select(&order, 0)?; // (tokens, D)
         for block in &self.encoder {
-            x = block.forward(&x, &spans, self.mode)?;
+            x = block.forward(&x, &spans, self.kernels)?;
         }
-        let x = self.encoder_norm.forward(&x, self.mode)?;
+        let x = self.encoder_norm.forward(&x, self.kernels.mode())?;
         debug_assert_eq!(x.dims(), &[n, d]);
         Ok(Latent {
             tokens: x,
@@ -290,9 +301,9 @@ impl Mae {
             })
             .collect();
         for block in &self.decoder {
-            x = block.forward(&x, &spans, self.mode)?;
+            x = block.forward(&x, &spans, self.kernels)?;
         }
-        let x = self.decoder_norm.forward(&x, self.mode)?;
+        let x = self.decoder_norm.forward(&x, self.kernels.mode())?;
         let x = self.decoder_pred.forward(&x)?; // (B*(L+1), p*p*C)
         let x = x.reshape((b, l + 1, self.cfg.patch_dim()))?;
         Ok(x.narrow(1, 1, l)?.contiguous()?)
@@ -343,81 +354,6 @@ impl Mae {
             mask: masks,
             ids_restore: restores,
         })
-    }
-
-    /// The MAE objective: mean squared error per masked patch, averaged over masked patches,
-    /// in normalised pixel space (per-patch standardised targets when `norm_pix_loss`).
-    pub fn loss(
-        &self,
-        pixel_values: &Tensor,
-        logits: &Tensor,
-        visible: &[Vec<usize>],
-    ) -> Result<Tensor> {
-        self.loss_weighted(pixel_values, logits, visible, None)
-    }
-
-    /// [`Mae::loss`] with a weight per target pixel, (B, C, H, W) like `pixel_values`: the
-    /// weighted mean of the squared error over the masked patches' pixels. With all weights
-    /// 1 it is the plain MAE loss. Why: on maps the thin walls are a few percent of the
-    /// pixels, so the unweighted mean lets a model blur them away at almost no cost.
-    pub fn loss_weighted(
-        &self,
-        pixel_values: &Tensor,
-        logits: &Tensor,
-        visible: &[Vec<usize>],
-        pixel_weights: Option<&Tensor>,
-    ) -> Result<Tensor> {
-        let target = super::imaging::patchify(pixel_values, self.cfg.patch_size)?;
-        let target = if self.cfg.norm_pix_loss {
-            let mean = target.mean_keepdim(candle_core::D::Minus1)?;
-            let var = target
-                .broadcast_sub(&mean)?
-                .sqr()?
-                .sum_keepdim(candle_core::D::Minus1)?
-                / (self.cfg.patch_dim() as f64 - 1.0);
-            target
-                .broadcast_sub(&mean)?
-                .broadcast_div(&(var? + 1e-6)?.sqrt()?)?
-        } else {
-            target
-        };
-        let l = self.cfg.num_patches();
-        let mut mask = vec![1f32; visible.len() * l];
-        for (b, set) in visible.iter().enumerate() {
-            for &j in set {
-                if j < l {
-                    mask[b * l + j] = 0.0;
-                }
-            }
-        }
-        let masked: f32 = mask.iter().sum();
-        if masked == 0.0 {
-            return Err(ModelError::Invalid(
-                "loss needs at least one masked patch".into(),
-            ));
-        }
-        let mask = Tensor::from_vec(mask, (visible.len(), l), &self.device)?;
-        let sq = (logits - target)?.sqr()?;
-        match pixel_weights {
-            None => {
-                let per_patch = sq.mean(candle_core::D::Minus1)?;
-                Ok(((per_patch * mask)?.sum_all()? / masked as f64)?)
-            }
-            Some(w) => {
-                if w.dims() != pixel_values.dims() {
-                    return Err(ModelError::Invalid(format!(
-                        "pixel weights have shape {:?}, the pixels {:?}",
-                        w.dims(),
-                        pixel_values.dims()
-                    )));
-                }
-                let w = super::imaging::patchify(w, self.cfg.patch_size)?;
-                let num = (sq * &w)?.sum(candle_core::D::Minus1)?;
-                let den = w.sum(candle_core::D::Minus1)?;
-                let den = (den * &mask)?.sum_all()?;
-                Ok((num * mask)?.sum_all()?.broadcast_div(&den)?)
-            }
-        }
     }
 }
 

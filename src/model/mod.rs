@@ -14,5 +14,5 @@ pub mod weights;
 
 pub use config::MaeConfig;
 pub use error::ModelError;
-pub use layers::Mode;
+pub use layers::{Kernels, Mode};
 pub use mae::{Latent, Mae, NoiseOutput};

@@ -5,6 +5,7 @@
 pub mod augment;
 pub mod data;
 pub mod error;
+pub mod loss;
 pub mod masks;
 pub mod optim;
 pub mod params;

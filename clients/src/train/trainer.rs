@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use super::data::{normalised_chw, TrainData};
 use super::error::{Result, TrainError};
+use super::loss::{loss, loss_weighted, occupied_weights};
 use super::masks::MaskMix;
 use super::optim::{AdamW, AdamWConfig};
 use super::params;
@@ -351,10 +352,10 @@ impl Trainer {
         visible: &[Vec<usize>],
     ) -> Result<Tensor> {
         if self.cfg.occupied_weight == 1.0 {
-            return Ok(model.loss(x, logits, visible)?);
+            return loss(model.config(), x, logits, visible);
         }
         let w = occupied_weights(x, self.cfg.occupied_weight)?;
-        Ok(model.loss_weighted(x, logits, visible, Some(&w))?)
+        loss_weighted(model.config(), x, logits, visible, Some(&w))
     }
 
     /// One update on the batch of the current step.
@@ -427,15 +428,6 @@ impl Trainer {
         }
         Ok(())
     }
-}
-
-/// Per-pixel loss weights for normalised 3-class maps (B, 3, H, W): `weight` where the target
-/// is occupied, 1 elsewhere. Occupied (255, 0, 0) is the only class colour with a red channel
-/// above the ImageNet mean, so a positive normalised red value identifies it.
-pub fn occupied_weights(x: &Tensor, weight: f32) -> Result<Tensor> {
-    let occ = x.narrow(1, 0, 1)?.gt(0f64)?.to_dtype(DType::F32)?;
-    let w = ((occ * (weight as f64 - 1.0))? + 1.0)?;
-    Ok(w.broadcast_as(x.dims())?.contiguous()?)
 }
 
 fn sibling(dir: &Path, suffix: &str) -> PathBuf {

@@ -89,8 +89,7 @@ fn a_few_steps_lower_the_loss_deterministically() {
         8,
     )
     .unwrap();
-    let constant = model
-        .loss(&x, &flat, &vis)
+    let constant = loss(model.config(), &x, &flat, &vis)
         .unwrap()
         .to_scalar::<f32>()
         .unwrap();
@@ -222,8 +221,7 @@ fn resume_continues_the_interrupted_run_exactly() {
 fn resumed_loss_at_3(ckpt: &Path, x: &Tensor, vis: &[Vec<usize>]) -> f32 {
     let model = Mae::load_dir(ckpt, &Device::Cpu).unwrap();
     let logits = model.forward(x, vis).unwrap();
-    model
-        .loss(x, &logits, vis)
+    loss(model.config(), x, &logits, vis)
         .unwrap()
         .to_scalar::<f32>()
         .unwrap()
@@ -336,22 +334,19 @@ fn occupied_weight_reweights_only_wall_pixels() {
     let (x, vis) = t.batch(3).unwrap();
     let model = t.model(Mode::Inference).unwrap();
     let logits = model.forward(&x, &vis).unwrap();
-    let plain = model
-        .loss(&x, &logits, &vis)
+    let plain = loss(model.config(), &x, &logits, &vis)
         .unwrap()
         .to_scalar::<f32>()
         .unwrap();
     let ones = occupied_weights(&x, 1.0).unwrap();
-    let same = model
-        .loss_weighted(&x, &logits, &vis, Some(&ones))
+    let same = loss_weighted(model.config(), &x, &logits, &vis, Some(&ones))
         .unwrap()
         .to_scalar::<f32>()
         .unwrap();
     assert!((plain - same).abs() < 1e-5 * plain, "{plain} vs {same}");
 
     let w = occupied_weights(&x, 4.0).unwrap();
-    let weighted = model
-        .loss_weighted(&x, &logits, &vis, Some(&w))
+    let weighted = loss_weighted(model.config(), &x, &logits, &vis, Some(&w))
         .unwrap()
         .to_scalar::<f32>()
         .unwrap();
