@@ -1,26 +1,10 @@
-//! Evaluation metrics: label agreement (IoU, mIoU, pixel accuracy), image agreement (MSE, PSNR,
-//! SSIM), and the sample summaries (mean, std, median, IQR) that experiment tables print.
-//!
-//! Why this module states every formula: the paper's MSE column cannot be reproduced from its own
-//! PSNR column (see robotics-anchors §1.3), so ours must say exactly which scale, which region and
-//! which averaging it uses. Every metric can be restricted to a *region* — a per-pixel boolean
-//! mask, usually the masked (predicted) patches — because whole-image numbers are inflated by the
-//! pasted-back visible pixels, which are exact copies of the input.
-//!
-//! Conventions shared by all functions:
-//! - A region is a `&[bool]` of `width * height` entries, row-major like [`ClassMap`]; `true`
-//!   marks a pixel that counts. `None` means the whole image.
-//! - Images are 8-bit RGB on the 0..255 scale; nothing is rescaled to 0..1.
-//! - Bad input (mismatched sizes, empty regions, images too small for the SSIM window) gives a
-//!   [`ScoringError`], never a panic.
-
-use std::collections::BTreeSet;
+//! Image agreement on the 0..255 scale: MSE, PSNR and SSIM (scikit-image's Gaussian-window
+//! configuration), each optionally over a region.
 
 use image::RgbImage;
 use serde::Serialize;
-use thiserror::Error;
 
-use mapmae::grid::{Class, ClassMap, PatchGrid};
+use super::{check_region, in_region, ScoringError};
 
 /// PSNR reported when two images are identical (MSE = 0), and the ceiling for any PSNR: an
 /// infinite value would poison means over a test set, and no real prediction gets near 100 dB
@@ -40,195 +24,6 @@ pub const SSIM_WIN: usize = 2 * SSIM_RADIUS + 1;
 pub const SSIM_C1: f64 = (0.01 * DATA_RANGE) * (0.01 * DATA_RANGE);
 /// SSIM contrast constant `(K2 * L)^2` with `K2 = 0.03`, `L = 255`.
 pub const SSIM_C2: f64 = (0.03 * DATA_RANGE) * (0.03 * DATA_RANGE);
-
-/// Why a metric could not be computed.
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum ScoringError {
-    #[error("size mismatch: prediction is {pred_w}x{pred_h}, truth is {truth_w}x{truth_h}")]
-    SizeMismatch {
-        pred_w: usize,
-        pred_h: usize,
-        truth_w: usize,
-        truth_h: usize,
-    },
-    #[error("length mismatch: prediction has {pred} labels, truth has {truth}")]
-    LengthMismatch { pred: usize, truth: usize },
-    #[error("class map claims {width}x{height} but holds {len} labels")]
-    MalformedMap {
-        width: usize,
-        height: usize,
-        len: usize,
-    },
-    #[error("region mask has {got} entries but the image has {expected} pixels")]
-    RegionSize { got: usize, expected: usize },
-    #[error("region selects no pixels; a metric over nothing is undefined")]
-    EmptyRegion,
-    #[error("image is {width}x{height}; SSIM needs both sides >= {min} (its window)")]
-    TooSmallForSsim {
-        width: usize,
-        height: usize,
-        min: usize,
-    },
-    #[error("patch {index} is outside the {len}-patch grid")]
-    PatchOutOfRange { index: usize, len: usize },
-    #[error("no values to summarize")]
-    EmptySample,
-    #[error("value #{index} is not finite ({value})")]
-    NonFinite { index: usize, value: f64 },
-}
-
-/// The pixel region covered by a set of patches, for scoring only the predicted patches.
-pub fn patch_region<I>(grid: &PatchGrid, patches: I) -> Result<Vec<bool>, ScoringError>
-where
-    I: IntoIterator<Item = usize>,
-{
-    let width = grid.cols * grid.patch;
-    let height = grid.rows * grid.patch;
-    let mut region = vec![false; width * height];
-    let chosen: BTreeSet<usize> = patches.into_iter().collect();
-    for &index in &chosen {
-        if index >= grid.len() {
-            return Err(ScoringError::PatchOutOfRange {
-                index,
-                len: grid.len(),
-            });
-        }
-        let (row, col) = grid.row_col(index);
-        for y in row * grid.patch..(row + 1) * grid.patch {
-            let start = y * width + col * grid.patch;
-            region[start..start + grid.patch].fill(true);
-        }
-    }
-    Ok(region)
-}
-
-fn check_region(region: Option<&[bool]>, pixels: usize) -> Result<usize, ScoringError> {
-    match region {
-        None if pixels == 0 => Err(ScoringError::EmptyRegion),
-        None => Ok(pixels),
-        Some(r) if r.len() != pixels => Err(ScoringError::RegionSize {
-            got: r.len(),
-            expected: pixels,
-        }),
-        Some(r) => match r.iter().filter(|&&b| b).count() {
-            0 => Err(ScoringError::EmptyRegion),
-            n => Ok(n),
-        },
-    }
-}
-
-fn in_region(region: Option<&[bool]>, i: usize) -> bool {
-    region.is_none_or(|r| r.get(i).copied().unwrap_or(false))
-}
-
-// ---------------------------------------------------------------------------------------------
-// Label metrics
-// ---------------------------------------------------------------------------------------------
-
-/// Agreement between a predicted and a true class map over one region.
-///
-/// Formulas, with `C[t][p]` the number of region pixels of true class `t` predicted as `p`:
-/// - `IoU_c = C[c][c] / (sum_p C[c][p] + sum_t C[t][c] - C[c][c])`, defined only when that union
-///   is non-empty (the class occurs in the truth or the prediction); otherwise `None`.
-/// - `mIoU = mean of the defined IoU_c` — absent classes are skipped, not counted as 0 or 1, so a
-///   region that is all free space is not rewarded for "predicting" no walls.
-/// - `pixel_accuracy = sum_c C[c][c] / pixels`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct LabelScores {
-    /// IoU per class in [`Class::ALL`] order; `None` where the class is in neither map.
-    pub iou: [Option<f64>; 3],
-    pub miou: f64,
-    pub pixel_accuracy: f64,
-    /// Pixels scored (the region's size).
-    pub pixels: usize,
-    /// `confusion[truth][pred]` pixel counts, kept so that dataset-level IoU can be computed from
-    /// summed counts rather than by averaging per-map ratios.
-    pub confusion: [[u64; 3]; 3],
-}
-
-impl LabelScores {
-    /// Scores from a confusion matrix (`confusion[truth][pred]`), e.g. one summed over a dataset.
-    pub fn from_confusion(confusion: [[u64; 3]; 3]) -> Result<Self, ScoringError> {
-        let total: u64 = confusion.iter().flatten().sum();
-        if total == 0 {
-            return Err(ScoringError::EmptyRegion);
-        }
-        let mut iou = [None; 3];
-        let mut correct = 0u64;
-        for c in 0..3 {
-            let tp = confusion[c][c];
-            let truth_c: u64 = confusion[c].iter().sum();
-            let pred_c: u64 = confusion.iter().map(|row| row[c]).sum();
-            let union = truth_c + pred_c - tp;
-            if union > 0 {
-                iou[c] = Some(tp as f64 / union as f64);
-            }
-            correct += tp;
-        }
-        let defined: Vec<f64> = iou.iter().flatten().copied().collect();
-        // total > 0 means some truth class has a non-empty union, so `defined` is not empty.
-        let miou = defined.iter().sum::<f64>() / defined.len().max(1) as f64;
-        Ok(LabelScores {
-            iou,
-            miou,
-            pixel_accuracy: correct as f64 / total as f64,
-            pixels: total as usize,
-            confusion,
-        })
-    }
-}
-
-/// [`LabelScores`] of two class maps of the same size, over `region` or the whole map.
-pub fn label_scores(
-    pred: &ClassMap,
-    truth: &ClassMap,
-    region: Option<&[bool]>,
-) -> Result<LabelScores, ScoringError> {
-    for m in [pred, truth] {
-        if m.data.len() != m.width * m.height {
-            return Err(ScoringError::MalformedMap {
-                width: m.width,
-                height: m.height,
-                len: m.data.len(),
-            });
-        }
-    }
-    if (pred.width, pred.height) != (truth.width, truth.height) {
-        return Err(ScoringError::SizeMismatch {
-            pred_w: pred.width,
-            pred_h: pred.height,
-            truth_w: truth.width,
-            truth_h: truth.height,
-        });
-    }
-    label_scores_slices(&pred.data, &truth.data, region)
-}
-
-/// [`LabelScores`] of two label slices of equal length (any shape, same pixel order).
-pub fn label_scores_slices(
-    pred: &[Class],
-    truth: &[Class],
-    region: Option<&[bool]>,
-) -> Result<LabelScores, ScoringError> {
-    if pred.len() != truth.len() {
-        return Err(ScoringError::LengthMismatch {
-            pred: pred.len(),
-            truth: truth.len(),
-        });
-    }
-    check_region(region, pred.len())?;
-    let mut confusion = [[0u64; 3]; 3];
-    for (i, (&p, &t)) in pred.iter().zip(truth).enumerate() {
-        if in_region(region, i) {
-            confusion[t as usize][p as usize] += 1;
-        }
-    }
-    LabelScores::from_confusion(confusion)
-}
-
-// ---------------------------------------------------------------------------------------------
-// Image metrics
-// ---------------------------------------------------------------------------------------------
 
 fn check_images(a: &RgbImage, b: &RgbImage) -> Result<(usize, usize), ScoringError> {
     if a.dimensions() != b.dimensions() {
@@ -492,175 +287,14 @@ pub fn image_scores(
     })
 }
 
-// ---------------------------------------------------------------------------------------------
-// Sample summaries
-// ---------------------------------------------------------------------------------------------
-
-/// Summary statistics of one sample, e.g. a metric over the maps of a test set.
-///
-/// - `mean = sum x / n`; `std = sqrt(sum (x - mean)^2 / n)` (population, numpy's default
-///   `ddof=0`); `std_sample` divides by `n - 1` instead and is `None` for `n = 1`.
-/// - Quantiles use linear interpolation between order statistics (numpy's default `'linear'`,
-///   Hyndman–Fan type 7): the q-quantile of the sorted `x` sits at position `q (n - 1)`.
-///   `median` is q = 0.5, `q1`/`q3` are 0.25/0.75, and `iqr = q3 - q1`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Summary {
-    pub n: usize,
-    pub mean: f64,
-    pub std: f64,
-    pub std_sample: Option<f64>,
-    pub min: f64,
-    pub q1: f64,
-    pub median: f64,
-    pub q3: f64,
-    pub max: f64,
-    pub iqr: f64,
-}
-
-/// [`Summary`] of `values`; refuses an empty sample and non-finite values (a NaN would silently
-/// turn every statistic into NaN).
-pub fn summarize(values: &[f64]) -> Result<Summary, ScoringError> {
-    if values.is_empty() {
-        return Err(ScoringError::EmptySample);
-    }
-    if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(ScoringError::NonFinite { index, value });
-    }
-    let n = values.len();
-    let mean = values.iter().sum::<f64>() / n as f64;
-    let ss: f64 = values.iter().map(|v| (v - mean) * (v - mean)).sum();
-    let mut sorted = values.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    let quantile = |q: f64| {
-        let pos = q * (n - 1) as f64;
-        let lo = pos.floor() as usize;
-        let hi = (lo + 1).min(n - 1);
-        let frac = pos - lo as f64;
-        sorted[lo] + frac * (sorted[hi] - sorted[lo])
-    };
-    let (q1, median, q3) = (quantile(0.25), quantile(0.5), quantile(0.75));
-    Ok(Summary {
-        n,
-        mean,
-        std: (ss / n as f64).sqrt(),
-        std_sample: (n > 1).then(|| (ss / (n - 1) as f64).sqrt()),
-        min: sorted[0],
-        q1,
-        median,
-        q3,
-        max: sorted[n - 1],
-        iqr: q3 - q1,
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mapmae::grid::Class::{Free as F, Occupied as O, Outside as X};
-
-    fn close(a: f64, b: f64, tol: f64) -> bool {
-        (a - b).abs() <= tol
-    }
+    use crate::scoring::{close, label_scores};
+    use mapmae::grid::ClassMap;
 
     fn rel_close(a: f64, b: f64, rel: f64) -> bool {
         (a - b).abs() <= rel * b.abs().max(f64::MIN_POSITIVE)
-    }
-
-    #[test]
-    fn iou_miou_and_accuracy_match_a_hand_computed_case() {
-        // truth: F F F O | X X ; pred: F F O O | F X
-        let truth = [F, F, F, O, X, X];
-        let pred = [F, F, O, O, F, X];
-        let s = label_scores_slices(&pred, &truth, None).unwrap();
-        // Free: tp 2, truth 3, pred 3 -> 2 / 4. Occupied: tp 1, truth 1, pred 2 -> 1 / 2.
-        // Outside: tp 1, truth 2, pred 1 -> 1 / 2.
-        assert_eq!(s.iou, [Some(0.5), Some(0.5), Some(0.5)]);
-        assert!(close(s.miou, 0.5, 1e-15));
-        assert!(close(s.pixel_accuracy, 4.0 / 6.0, 1e-15));
-        assert_eq!(s.pixels, 6);
-        assert_eq!(s.confusion[0], [2, 1, 0]);
-        assert_eq!(s.confusion[2], [1, 0, 1]);
-
-        // Uneven case: truth F F F F O O, pred F F F O O O.
-        // Free: tp 3, union 4 -> 0.75. Occupied: tp 2, union 3 -> 2/3. Outside absent.
-        let truth = [F, F, F, F, O, O];
-        let pred = [F, F, F, O, O, O];
-        let s = label_scores_slices(&pred, &truth, None).unwrap();
-        assert_eq!(s.iou[2], None, "a class in neither map has no IoU");
-        assert!(close(s.iou[0].unwrap(), 0.75, 1e-15));
-        assert!(close(s.iou[1].unwrap(), 2.0 / 3.0, 1e-15));
-        assert!(close(s.miou, (0.75 + 2.0 / 3.0) / 2.0, 1e-15));
-        assert!(close(s.pixel_accuracy, 5.0 / 6.0, 1e-15));
-    }
-
-    #[test]
-    fn predicted_only_class_counts_with_zero_iou() {
-        // Outside appears only in the prediction: union 1, tp 0 -> IoU 0, and it drags mIoU down.
-        let truth = [F, F, F, F];
-        let pred = [F, F, F, X];
-        let s = label_scores_slices(&pred, &truth, None).unwrap();
-        assert_eq!(s.iou, [Some(0.75), None, Some(0.0)]);
-        assert!(close(s.miou, 0.375, 1e-15));
-    }
-
-    #[test]
-    fn label_region_mask_is_respected() {
-        let truth = ClassMap {
-            width: 3,
-            height: 2,
-            data: vec![F, O, X, F, O, X],
-        };
-        let mut pred = truth.clone();
-        pred.set(2, 0, F); // error at (2, 0)
-        pred.set(1, 1, X); // error at (1, 1)
-        let whole = label_scores(&pred, &truth, None).unwrap();
-        assert!(close(whole.pixel_accuracy, 4.0 / 6.0, 1e-15));
-        // Region excludes both errors: perfect.
-        let region = [true, true, false, true, false, true];
-        let s = label_scores(&pred, &truth, Some(&region)).unwrap();
-        assert_eq!(s.pixels, 4);
-        assert!(close(s.miou, 1.0, 1e-15) && close(s.pixel_accuracy, 1.0, 1e-15));
-        // Region of just the two errors, (2,0) truth X pred F and (1,1) truth O pred X: every
-        // class present has an empty intersection.
-        let region = [false, false, true, false, true, false];
-        let s = label_scores(&pred, &truth, Some(&region)).unwrap();
-        assert_eq!(s.pixels, 2);
-        assert_eq!(s.pixel_accuracy, 0.0);
-        assert_eq!(s.iou, [Some(0.0), Some(0.0), Some(0.0)]);
-    }
-
-    #[test]
-    fn bad_label_input_is_an_error() {
-        let a = ClassMap::filled(3, 2, F);
-        let b = ClassMap::filled(2, 3, F);
-        assert!(matches!(
-            label_scores(&a, &b, None),
-            Err(ScoringError::SizeMismatch { .. })
-        ));
-        assert_eq!(
-            label_scores(&a, &a, Some(&[true; 5])),
-            Err(ScoringError::RegionSize {
-                got: 5,
-                expected: 6
-            })
-        );
-        assert_eq!(
-            label_scores(&a, &a, Some(&[false; 6])),
-            Err(ScoringError::EmptyRegion)
-        );
-        let broken = ClassMap {
-            width: 3,
-            height: 2,
-            data: vec![F; 4],
-        };
-        assert!(matches!(
-            label_scores(&broken, &broken, None),
-            Err(ScoringError::MalformedMap { len: 4, .. })
-        ));
-        assert!(matches!(
-            label_scores_slices(&[F], &[F, F], None),
-            Err(ScoringError::LengthMismatch { pred: 1, truth: 2 })
-        ));
     }
 
     #[test]
@@ -798,7 +432,7 @@ mod tests {
         img.pixels().map(|p| p.0[0] > 127).collect()
     }
 
-    /// Golden values from `tests/fixtures/gen_ssim.py` (scikit-image 0.26). Both sides compute in
+    /// Golden values from `clients/tests/fixtures/gen_ssim.py` (scikit-image 0.26). Both sides compute in
     /// f64 with the same kernel and padding, so agreement is ~1e-15; 1e-6 is the contract.
     #[test]
     fn matches_scikit_image_golden_values() {
@@ -875,55 +509,5 @@ mod tests {
                 assert!(close(s.pixel_accuracy, num(case, "accuracy_region"), 1e-12));
             }
         }
-    }
-
-    #[test]
-    fn summary_statistics_by_hand() {
-        let s = summarize(&[4.0, 1.0, 3.0, 2.0]).unwrap();
-        assert_eq!(s.n, 4);
-        assert!(close(s.mean, 2.5, 1e-15));
-        // Population variance: (2.25 + 0.25 + 0.25 + 2.25) / 4 = 1.25; sample: 5 / 3.
-        assert!(close(s.std, 1.25f64.sqrt(), 1e-15));
-        assert!(close(s.std_sample.unwrap(), (5.0f64 / 3.0).sqrt(), 1e-15));
-        // Positions q(n-1): 0.75 -> 1.75, 1.5 -> 2.5, 2.25 -> 3.25.
-        assert!(close(s.q1, 1.75, 1e-15));
-        assert!(close(s.median, 2.5, 1e-15));
-        assert!(close(s.q3, 3.25, 1e-15));
-        assert!(close(s.iqr, 1.5, 1e-15));
-        assert_eq!((s.min, s.max), (1.0, 4.0));
-
-        let odd = summarize(&[10.0, 0.0, 5.0, 1.0, 7.0]).unwrap();
-        assert_eq!(odd.median, 5.0);
-        assert_eq!((odd.q1, odd.q3), (1.0, 7.0));
-
-        let one = summarize(&[3.5]).unwrap();
-        assert_eq!(
-            (one.mean, one.std, one.median, one.iqr),
-            (3.5, 0.0, 3.5, 0.0)
-        );
-        assert_eq!(one.std_sample, None);
-
-        assert_eq!(summarize(&[]), Err(ScoringError::EmptySample));
-        assert!(matches!(
-            summarize(&[1.0, f64::NAN]),
-            Err(ScoringError::NonFinite { index: 1, .. })
-        ));
-    }
-
-    #[test]
-    fn patch_region_covers_exactly_the_chosen_patches() {
-        let g = PatchGrid::default();
-        let r = patch_region(&g, [0, g.index(13, 13)]).unwrap();
-        assert_eq!(r.len(), 224 * 224);
-        assert_eq!(r.iter().filter(|&&b| b).count(), 2 * 256);
-        assert!(r[0] && r[15 * 224 + 15] && !r[16] && !r[16 * 224]);
-        assert!(r[223 * 224 + 223] && r[208 * 224 + 208] && !r[207 * 224 + 208]);
-        assert_eq!(
-            patch_region(&g, [196]),
-            Err(ScoringError::PatchOutOfRange {
-                index: 196,
-                len: 196
-            })
-        );
     }
 }
