@@ -10,7 +10,7 @@
 //! and must still be able to leave; a goal in unknown or predicted-occupied space can still be
 //! asked for). Every other cell on the path is passable.
 
-use super::cell::Cell;
+use super::cell::{route_len, Cell};
 use super::costmap::Costmap;
 use super::error::PlanError;
 use serde::{Deserialize, Serialize};
@@ -28,16 +28,7 @@ pub struct Path {
 impl Path {
     /// Geometric length in pixels (sum of 1 and sqrt 2 steps).
     pub fn length(&self) -> f64 {
-        self.cells
-            .windows(2)
-            .map(|w| {
-                if w[0].x != w[1].x && w[0].y != w[1].y {
-                    std::f64::consts::SQRT_2
-                } else {
-                    1.0
-                }
-            })
-            .sum()
+        route_len(&self.cells)
     }
 
     pub fn start(&self) -> Option<Cell> {

@@ -133,6 +133,21 @@ pub const MOVES: [(isize, isize); 8] = [
     (-1, -1),
 ];
 
+/// Length of one 8-connected move from `a` to `b`: 1 straight, sqrt 2 diagonal. Every distance a
+/// robot travels or a path measures is a sum of these.
+pub fn move_len(a: Cell, b: Cell) -> f64 {
+    if a.x != b.x && a.y != b.y {
+        std::f64::consts::SQRT_2
+    } else {
+        1.0
+    }
+}
+
+/// Length in pixels of a route of 8-connected moves.
+pub fn route_len(cells: &[Cell]) -> f64 {
+    cells.windows(2).map(|w| move_len(w[0], w[1])).sum()
+}
+
 /// The neighbour of `c` by `(dx, dy)` if it lies inside the map.
 pub fn offset(c: Cell, d: (isize, isize), width: usize, height: usize) -> Option<Cell> {
     let x = c.x.checked_add_signed(d.0)?;
@@ -151,6 +166,10 @@ mod tests {
         assert!((a.octile(Cell::new(2, 2)) - 2.0 * 2f64.sqrt()).abs() < 1e-12);
         assert_eq!(a.octile(a), 0.0);
         assert!((Cell::new(3, 4).dist(a) - 5.0).abs() < 1e-12);
+        let route = [a, Cell::new(1, 0), Cell::new(2, 1), Cell::new(2, 2)];
+        assert_eq!(move_len(a, Cell::new(1, 0)), 1.0);
+        assert!((route_len(&route) - (2.0 + 2f64.sqrt())).abs() < 1e-12);
+        assert_eq!(route_len(&route[..1]), 0.0);
     }
 
     #[test]
