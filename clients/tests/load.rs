@@ -7,6 +7,7 @@ use std::sync::OnceLock;
 use std::time::Duration;
 
 use mapmae::model::{weights, MaeConfig};
+use mapmae::server::wire::ProbeStatus;
 use mapmae::server::{ServerConfig, Spawned};
 use mapmae_clients::api::MapmaeClient;
 use mapmae_clients::load::{self, Endpoint, LoadConfig, LoadReport, MapSource, Scenario};
@@ -111,7 +112,7 @@ async fn overload_gives_429s_that_are_retried_and_never_a_5xx_or_a_wrong_answer(
     );
     // The server still serves afterwards.
     let probe = MapmaeClient::new(&server.base).unwrap();
-    assert_eq!(probe.health().await.unwrap().status, "ready");
+    assert_eq!(probe.health().await.unwrap().status, ProbeStatus::Ready);
     server.stop().await;
 }
 

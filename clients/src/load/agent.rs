@@ -27,7 +27,7 @@ pub enum Scenario {
     /// unknown pixels transparent (the server's `unknown_cells` default).
     Explore,
     /// Send the whole map with the outer `rings` patch rings hidden (the paper's FoV study, and
-    /// the benchmark shape of issue 3: `/v1/inpaint?fov_rings=2`).
+    /// the README's benchmark shape: `/v1/inpaint?fov_rings=2`).
     Fov { rings: usize },
 }
 

@@ -1,61 +1,11 @@
-//! Loader tests on the committed fixtures (`tests/fixtures/data`), on synthetic maps written
-//! to a temporary folder, and on the whole real dataset in `../shared/data`, which sits beside
-//! the checkout (in CI too).
+//! One loader per source on its committed fixture or a synthetic map, plus plain folders of
+//! class-colour maps.
 
-use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use super::*;
+use super::super::*;
+use super::{fixtures, only, pgm_samples};
 use mapmae::grid::{Class, ClassMap, MAP_SIZE};
-
-fn fixtures() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/data")
-}
-
-/// The real dataset beside the checkout; its absence is a broken set-up, not a reason to pass.
-fn shared_data() -> PathBuf {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data");
-    assert!(
-        p.join("README.md").is_file(),
-        "{} is missing: the real-data checks need the shared dataset beside the checkout",
-        p.display()
-    );
-    p
-}
-
-fn any_licence() -> LoadOptions {
-    LoadOptions {
-        licences: LicenceFilter::Any,
-        ..Default::default()
-    }
-}
-
-fn only(source: Source) -> LoadOptions {
-    LoadOptions {
-        sources: vec![source],
-        ..any_licence()
-    }
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let p = e.unwrap().path();
-        let dst = to.join(p.file_name().unwrap());
-        if p.is_dir() {
-            copy_dir(&p, &dst);
-        } else {
-            std::fs::copy(&p, &dst).unwrap();
-        }
-    }
-}
-
-/// Raw samples of a binary PGM, parsed independently of the loader: the raster is the last
-/// `w * h` bytes.
-fn pgm_samples(path: &Path, w: usize, h: usize) -> Vec<u8> {
-    let bytes = std::fs::read(path).unwrap();
-    bytes[bytes.len() - w * h..].to_vec()
-}
 
 #[test]
 fn r2v_fixture_plans() {
@@ -356,7 +306,7 @@ fn slam_drawn_plan_with_white_exterior() {
     assert_eq!(m.get(20, 30), Class::Occupied);
 }
 
-fn write_ipa_png(path: &Path) {
+pub(super) fn write_ipa_png(path: &Path) {
     // Black 120x100 image, white 100x80 room at (10,10), a 56x44 dark courtyard at (40,30)
     // and a 10x10 dark table at (15,15) inside it.
     let mut g = image::GrayImage::new(120, 100);
@@ -405,142 +355,6 @@ fn ipa_recipe_on_a_synthetic_map() {
     assert_eq!(ipa::building_of("lab_a_scan_gt_segmentation"), None);
 }
 
-/// A data root with the fixtures, a synthetic IPA map and a GPL-named SLAM folder.
-fn mixed_root() -> tempfile::TempDir {
-    let tmp = tempfile::tempdir().unwrap();
-    copy_dir(&fixtures(), tmp.path());
-    let ipa = tmp.path().join("ipa-room-segmentation");
-    std::fs::create_dir_all(&ipa).unwrap();
-    write_ipa_png(&ipa.join("office_z.png"));
-    write_ipa_png(&ipa.join("office_z_gt_segmentation.png"));
-    copy_dir(
-        &fixtures().join("slam-maps/yujin_yujin_inno_room"),
-        &tmp.path().join("slam-maps/hbrs_brsu-c069"),
-    );
-    tmp
-}
-
-#[test]
-fn licence_filter_keeps_non_commercial_and_gpl_out_of_training() {
-    let root = mixed_root();
-    let tiny = WindowOptions {
-        min_free: 0.0,
-        ..WindowOptions::default()
-    };
-    let all = Dataset::load(
-        root.path(),
-        &LoadOptions {
-            window: tiny,
-            ..LoadOptions::everything()
-        },
-    )
-    .unwrap();
-    let per_source: BTreeMap<Source, usize> = all.iter().fold(BTreeMap::new(), |mut m, s| {
-        *m.entry(s.source).or_default() += 1;
-        m
-    });
-    assert_eq!(per_source[&Source::R2v], 3);
-    assert_eq!(per_source[&Source::Ipa], 1, "gt_segmentation is skipped");
-    assert_eq!(per_source[&Source::Slam], 2);
-    assert!(all.iter().any(|s| s.licence == Licence::Gpl3));
-    assert!(all.iter().any(|s| s.licence == Licence::NonCommercial));
-    let permissive = Dataset::load(
-        root.path(),
-        &LoadOptions {
-            window: tiny,
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    assert!(permissive.iter().all(|s| s.licence.is_permissive()));
-    assert_eq!(
-        permissive.len(),
-        all.iter().filter(|s| s.licence.is_permissive()).count()
-    );
-    assert!(!Licence::Gpl3.is_permissive() && !Licence::NonCommercial.is_permissive());
-    assert!(Licence::Generated.is_permissive() && Licence::Apache2.is_permissive());
-    // Limit stops early and keeps load order.
-    let two = Dataset::load(
-        root.path(),
-        &LoadOptions {
-            limit: Some(2),
-            ..LoadOptions::everything()
-        },
-    )
-    .unwrap();
-    assert_eq!(two, all[..2].to_vec());
-    // A missing source folder is an error, not an empty set.
-    let err = Dataset::load(&root.path().join("nope"), &LoadOptions::everything());
-    assert!(matches!(err, Err(DatasetError::MissingSource { .. })));
-    let err = Dataset::load(
-        root.path(),
-        &LoadOptions {
-            sources: vec![Source::Folder],
-            ..Default::default()
-        },
-    );
-    assert!(matches!(err, Err(DatasetError::InvalidArgument(_))));
-}
-
-/// Every building lands on one side, the sides partition the set, and the loader's split
-/// filter agrees with `split_of`.
-fn check_split(root: &Path, opts: &LoadOptions) -> (usize, usize) {
-    let all = Dataset::load(
-        root,
-        &LoadOptions {
-            split: None,
-            ..opts.clone()
-        },
-    )
-    .unwrap();
-    let train = Dataset::load(
-        root,
-        &LoadOptions {
-            split: Some(Split::Train),
-            ..opts.clone()
-        },
-    )
-    .unwrap();
-    let val = Dataset::load(
-        root,
-        &LoadOptions {
-            split: Some(Split::Validation),
-            ..opts.clone()
-        },
-    )
-    .unwrap();
-    let key = |s: &MapSample| (s.source, s.building.clone());
-    let tb: BTreeSet<_> = train.iter().map(key).collect();
-    let vb: BTreeSet<_> = val.iter().map(key).collect();
-    assert!(tb.is_disjoint(&vb), "a building straddles the split");
-    assert!(train.iter().all(|s| s.split() == Split::Train));
-    assert!(val.iter().all(|s| s.split() == Split::Validation));
-    let mut ids: Vec<&str> = train.iter().chain(&val).map(|s| s.id.as_str()).collect();
-    ids.sort_unstable();
-    let mut all_ids: Vec<&str> = all.iter().map(|s| s.id.as_str()).collect();
-    all_ids.sort_unstable();
-    assert_eq!(ids, all_ids);
-    let unique: BTreeSet<&str> = all_ids.iter().copied().collect();
-    assert_eq!(unique.len(), all_ids.len(), "ids are unique");
-    (train.len(), val.len())
-}
-
-#[test]
-fn split_by_building_on_fixtures() {
-    let root = mixed_root();
-    let opts = LoadOptions {
-        window: WindowOptions {
-            min_free: 0.0,
-            min_occupied: 0.0,
-            ..WindowOptions::default()
-        },
-        ..LoadOptions::everything()
-    };
-    let (t, v) = check_split(root.path(), &opts);
-    assert!(t + v > 0);
-    assert_eq!(split_of(Source::R2v, "x"), split_of(Source::R2v, "x"));
-}
-
 #[test]
 fn folder_of_class_colour_maps() {
     let tmp = tempfile::tempdir().unwrap();
@@ -575,88 +389,4 @@ fn folder_of_class_colour_maps() {
         folder::load(tmp.path(), Source::Folder, Licence::Generated, None),
         Err(DatasetError::Image { .. })
     ));
-}
-
-#[test]
-fn the_real_shared_data_loads_into_plausible_maps() {
-    let root = shared_data();
-    let t = std::time::Instant::now();
-    let all = Dataset::load(&root, &LoadOptions::everything()).unwrap();
-    let elapsed = t.elapsed();
-    let mut table: BTreeMap<(Source, Split), (usize, BTreeSet<String>)> = BTreeMap::new();
-    for s in &all {
-        assert_eq!(
-            (s.map.width, s.map.height),
-            (MAP_SIZE, MAP_SIZE),
-            "{}",
-            s.id
-        );
-        let c = s.map.counts();
-        let free = c[0] as f64 / (MAP_SIZE * MAP_SIZE) as f64;
-        assert!((0.05..=0.95).contains(&free), "{} free {free}", s.id);
-        assert!(c[1] > 0, "{} has no walls", s.id);
-        let e = table.entry((s.source, s.split())).or_default();
-        e.0 += 1;
-        e.1.insert(s.building.clone());
-    }
-    for ((src, split), (n, b)) in &table {
-        eprintln!(
-            "{:5} {:?}: {n} samples from {} buildings",
-            src.name(),
-            split,
-            b.len()
-        );
-    }
-    eprintln!("loaded {} samples in {elapsed:?}", all.len());
-    let count = |src: Source| all.iter().filter(|s| s.source == src).count();
-    assert_eq!(count(Source::R2v), 1229);
-    assert!(count(Source::Kth) > 50 && count(Source::Ipa) > 50 && count(Source::Slam) > 50);
-    assert!(all
-        .iter()
-        .filter(|s| s.source == Source::Ipa)
-        .all(|s| s.licence == Licence::NonCommercial));
-    assert!(all
-        .iter()
-        .filter(|s| s.building == "hbrs_brsu-c069")
-        .all(|s| s.licence == Licence::Gpl3));
-    // The default (training) load never sees them.
-    let train = Dataset::load(&root, &LoadOptions::train()).unwrap();
-    assert!(train
-        .iter()
-        .all(|s| s.licence.is_permissive() && s.split() == Split::Train));
-    assert!(!train
-        .iter()
-        .any(|s| s.source == Source::Ipa || s.building == "hbrs_brsu-c069"));
-    // One side per building (the loader's split filter itself is checked on the fixtures;
-    // three more full loads would triple this test's time).
-    let mut side: BTreeMap<(Source, &str), Split> = BTreeMap::new();
-    for s in &all {
-        assert_eq!(
-            *side.entry((s.source, &s.building)).or_insert(s.split()),
-            s.split()
-        );
-    }
-    let v = all
-        .iter()
-        .filter(|s| s.split() == Split::Validation)
-        .count();
-    eprintln!(
-        "split: {} train / {v} validation samples ({:.1} % validation); training load {}",
-        all.len() - v,
-        100.0 * v as f64 / all.len() as f64,
-        train.len()
-    );
-    let r2v_val = table
-        .get(&(Source::R2v, Split::Validation))
-        .map_or(0, |e| e.1.len());
-    let r2v_all: usize = [Split::Train, Split::Validation]
-        .iter()
-        .filter_map(|s| table.get(&(Source::R2v, *s)))
-        .map(|e| e.1.len())
-        .sum();
-    let r2v_frac = r2v_val as f64 / r2v_all as f64;
-    assert!(
-        (0.15..0.25).contains(&r2v_frac),
-        "R2V validation buildings {r2v_frac}"
-    );
 }
