@@ -41,7 +41,8 @@ pub enum EvalError {
     Invalid(String),
 }
 
-/// The schemes of the issue: FoV rings 1, 2, 3, random 75 %, footprint unions.
+/// The evaluation's schemes: FoV rings 1, 2, 3 (a robot's growing field of view), random 75 %
+/// (MAE's pre-training masking), and footprint unions (what an exploring robot has seen).
 pub fn default_schemes() -> Vec<MaskScheme> {
     vec![
         MaskScheme::FovRings { rings: 1 },

@@ -81,8 +81,8 @@ impl MaeConfig {
         }
     }
 
-    /// The size of the serving comparison in issue 3 (encoder 192 wide, 6 layers, 3 heads;
-    /// decoder 128 wide, 2 layers), and of the first shipped map model.
+    /// The "small map model" of the README's serving benchmark (encoder 192 wide, 6 layers,
+    /// 3 heads; decoder 128 wide, 2 layers), and of the first shipped map model.
     pub fn small_map() -> Self {
         MaeConfig {
             hidden_size: 192,
@@ -259,7 +259,7 @@ mod tests {
 
     #[test]
     fn parameter_counts_match_the_hub_models() {
-        // mae-spec: 111.91 M for base, 329.54 M for large.
+        // The hub checkpoints' sizes: 111.91 M for base, 329.54 M for large.
         let base = MaeConfig::vit_base().parameter_count() as f64 / 1e6;
         let large = MaeConfig::vit_large().parameter_count() as f64 / 1e6;
         assert!((base - 111.91).abs() < 0.01, "base {base}");

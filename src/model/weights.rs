@@ -169,7 +169,7 @@ mod tests {
 
     #[test]
     fn tensor_inventory_matches_the_hub_counts() {
-        // mae-spec: 334 tensors for base, 526 for large.
+        // The hub checkpoints of vit-mae-base and vit-mae-large hold 334 and 526 tensors.
         assert_eq!(tensor_shapes(&MaeConfig::vit_base()).len(), 334);
         assert_eq!(tensor_shapes(&MaeConfig::vit_large()).len(), 526);
         let total: usize = tensor_shapes(&MaeConfig::vit_large())
