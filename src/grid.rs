@@ -37,15 +37,6 @@ impl Class {
         }
     }
 
-    pub fn from_id(id: u8) -> Option<Class> {
-        match id {
-            0 => Some(Class::Free),
-            1 => Some(Class::Occupied),
-            2 => Some(Class::Outside),
-            _ => None,
-        }
-    }
-
     /// The class whose colour is nearest (squared L2 in RGB) to `rgb`; ties go to the lower id.
     pub fn nearest(rgb: [u8; 3]) -> Class {
         let mut best = Class::Free;

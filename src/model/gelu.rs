@@ -87,7 +87,7 @@ impl Simd {
 }
 
 /// Applies GELU to a contiguous f32 buffer, in chunks across the rayon pool.
-pub fn gelu_f32(src: &[f32], simd: Simd) -> Vec<f32> {
+fn gelu_f32(src: &[f32], simd: Simd) -> Vec<f32> {
     let mut dst = vec![0f32; src.len()];
     const CHUNK: usize = 16 * 1024;
     dst.par_chunks_mut(CHUNK)

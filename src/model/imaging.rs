@@ -2,7 +2,7 @@
 //! patch-vector layout of MAE's logits (channel fastest, NOT the conv weight's (c, p, p)).
 
 use super::error::{ModelError, Result};
-use candle_core::{Device, Tensor};
+use candle_core::Tensor;
 use image::RgbImage;
 
 pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
@@ -30,24 +30,6 @@ pub fn normalise(img: &RgbImage) -> Vec<f32> {
         }
     }
     out
-}
-
-/// A batch of equally sized images as a (B, 3, H, W) normalised tensor.
-pub fn images_to_tensor(imgs: &[&RgbImage], device: &Device) -> Result<Tensor> {
-    let first = imgs
-        .first()
-        .ok_or_else(|| ModelError::Invalid("empty image batch".into()))?;
-    let (w, h) = (first.width() as usize, first.height() as usize);
-    let mut data = Vec::with_capacity(imgs.len() * 3 * w * h);
-    for img in imgs {
-        if img.width() as usize != w || img.height() as usize != h {
-            return Err(ModelError::Invalid(
-                "images in a batch must share one size".into(),
-            ));
-        }
-        data.extend(normalise(img));
-    }
-    Ok(Tensor::from_vec(data, (imgs.len(), 3, h, w), device)?)
 }
 
 /// (B, C, H, W) -> (B, L, p*p*C) in the logits' (i, j, c) layout.
@@ -102,20 +84,10 @@ pub fn unit_chw_to_rgb(data: &[f32], w: usize, h: usize) -> RgbImage {
     img
 }
 
-/// Per-patch logits of a batch to RGB8 images.
-pub fn logits_to_images(logits: &Tensor, p: usize, grid: usize) -> Result<Vec<RgbImage>> {
-    let img = denormalise_unit(&unpatchify(logits, p, grid, 3)?)?;
-    let (b, _, h, w) = img.dims4()?;
-    let data = img.flatten_all()?.to_vec1::<f32>()?;
-    let per = 3 * h * w;
-    Ok((0..b)
-        .map(|i| unit_chw_to_rgb(&data[i * per..(i + 1) * per], w, h))
-        .collect())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use candle_core::Device;
 
     #[test]
     fn patchify_uses_row_col_channel_layout_and_round_trips() {
@@ -140,7 +112,7 @@ mod tests {
         for (i, p) in img.pixels_mut().enumerate() {
             *p = image::Rgb([i as u8 * 40, 255 - i as u8 * 30, 7 * i as u8]);
         }
-        let t = images_to_tensor(&[&img], &Device::Cpu).unwrap();
+        let t = Tensor::from_vec(normalise(&img), (1, 3, 2, 3), &Device::Cpu).unwrap();
         let u = denormalise_unit(&t).unwrap();
         let data = u.flatten_all().unwrap().to_vec1::<f32>().unwrap();
         assert_eq!(unit_chw_to_rgb(&data, 3, 2), img);

@@ -160,7 +160,7 @@ impl Mae {
     }
 
     /// Checks one visible set and returns it sorted.
-    pub fn check_visible(&self, visible: &[usize]) -> Result<Vec<usize>> {
+    fn check_visible(&self, visible: &[usize]) -> Result<Vec<usize>> {
         let n = self.cfg.num_patches();
         let mut v = visible.to_vec();
         v.sort_unstable();
