@@ -1,24 +1,34 @@
 //! The three study clients end to end against a real server on 127.0.0.1:0: minimal runs (two
 //! generated maps, one run, small step caps) whose outputs must have the documented shape and
-//! sane values, and whose rerun must skip every finished run.
+//! sane values, and whose rerun must skip every finished run; and the library's simulation run
+//! with local planners against the same runs with the studies' HTTP planners.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use std::time::Duration;
 
-use mapmae::grid::Class;
+use mapmae::grid::{Class, ClassMap};
 use mapmae::model::{weights, MaeConfig};
+use mapmae::planning::sim::{
+    simulate_exploration, simulate_navigation, ExploreRun, ExploreSimConfig, KnownMap,
+    LocalExplorer, LocalNavigator, NavSimConfig, Prediction, Predictor,
+};
+use mapmae::planning::{CostmapParams, ExploreParams, PlanError, UnknownPolicy};
 use mapmae::server::{ServerConfig, Spawned};
 use mapmae_clients::api::MapmaeClient;
 use mapmae_clients::dataset::MapSample;
 use mapmae_clients::studies::common::{
-    cells_from_field, floats_from_field, largest_free_region, MapSource,
+    cells_from_field, floats_from_field, known_request, largest_free_region, reply_classes,
+    MapSource,
 };
-use mapmae_clients::studies::explore::{self, ExploreConfig, ALGORITHMS};
+use mapmae_clients::studies::explore::{
+    self, start_cells, ExploreConfig, HttpExplorer, ALGORITHMS,
+};
 use mapmae_clients::studies::fov::{self, FovConfig};
 use mapmae_clients::studies::navigate::{
-    self, route_is_free, NavConfig, NON_PREDICTIVE, PREDICTIVE,
+    self, pick_pair, route_is_free, HttpNavigator, NavConfig, NON_PREDICTIVE, PREDICTIVE,
 };
+use mapmae_clients::studies::plan_api;
 
 fn tiny_model_dir() -> PathBuf {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
@@ -263,5 +273,125 @@ async fn navigate_study_drives_both_methods_on_shared_pairs() {
     let again = navigate::run(&server.client, &maps, &cfg).await.unwrap();
     assert_eq!(again.ran, 0);
     assert_eq!(again.rows, r.rows);
+    server.stop().await;
+}
+
+/// The server's prediction of a known map, as `/v1/inpaint` labels it, for a local planner:
+/// with it a local step sees exactly the classes the server's step plans on. The planners'
+/// predictor is synchronous, so the call blocks this worker while the server runs on the other.
+fn served_prediction(client: &MapmaeClient) -> Box<Predictor<'_>> {
+    Box::new(move |known: &KnownMap| {
+        let fail = |e: String| PlanError::Prediction(format!("/v1/inpaint: {e}"));
+        let body = known_request(known).map_err(|e| fail(e.to_string()))?;
+        let handle = tokio::runtime::Handle::current();
+        let reply =
+            tokio::task::block_in_place(|| handle.block_on(plan_api::inpaint(client, &body)))
+                .map_err(|e| fail(e.to_string()))?;
+        let map = reply_classes(&reply, known.width(), known.height(), "/v1/inpaint")
+            .map_err(|e| fail(e.to_string()))?;
+        Ok(Prediction {
+            map,
+            uncertainty: None,
+        })
+    })
+}
+
+/// Runs are equal move for move; centres crossed JSON, so they may differ in the last bits.
+fn assert_same_exploration(local: &ExploreRun, http: &ExploreRun, what: &str) {
+    assert_eq!(
+        (local.steps, local.stop, &local.robots),
+        (http.steps, http.stop, &http.robots),
+        "{what}"
+    );
+    assert_eq!(local.coverage, http.coverage, "{what}");
+    assert_eq!(local.accuracy, http.accuracy, "{what}");
+    assert_eq!(
+        (local.at_target, local.at_target_inside),
+        (http.at_target, http.at_target_inside),
+        "{what}"
+    );
+    assert_eq!(local.answers.len(), http.answers.len(), "{what}");
+    for (l, h) in local.answers.iter().zip(&http.answers) {
+        assert_eq!(
+            (&l.targets, l.done, l.phase, l.candidates),
+            (&h.targets, h.done, h.phase, h.candidates),
+            "{what}"
+        );
+        assert_eq!(l.centres.len(), h.centres.len(), "{what}");
+        for (a, b) in l.centres.iter().zip(&h.centres) {
+            assert!(a.dist(*b) < 1e-9, "{what}: centre {a:?} vs {b:?}");
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn local_and_http_planners_give_identical_runs() {
+    let truth: ClassMap =
+        mapmae_clients::procgen::generate(&mapmae_clients::procgen::GeneratorParams::default(), 3)
+            .expect("generate");
+    let server = start("nearest".into()).await;
+    let client = &server.client;
+    let pair = pick_pair(&truth, 1, 100.0).unwrap();
+    let mut surprised = 0;
+    for policy in [UnknownPolicy::Free, UnknownPolicy::Predicted] {
+        let cfg = NavSimConfig {
+            policy,
+            max_step: 32,
+            max_steps: 60,
+            ..NavSimConfig::default()
+        };
+        let mut local = LocalNavigator {
+            costmap: CostmapParams::default(),
+            predict: Some(served_prediction(client)),
+        };
+        let l = simulate_navigation(&truth, pair.start, pair.goal, &cfg, &mut local)
+            .await
+            .unwrap();
+        let h = simulate_navigation(
+            &truth,
+            pair.start,
+            pair.goal,
+            &cfg,
+            &mut HttpNavigator { client },
+        )
+        .await
+        .unwrap();
+        assert_eq!(l, h, "{policy:?}");
+        assert!(l.steps > 1 && l.reached, "{policy:?}: {l:?}");
+        surprised += l.surprises + l.fallbacks;
+    }
+    eprintln!("navigation: {surprised} surprises and fallbacks in all");
+    let starts = start_cells(&truth, 3, 5).unwrap();
+    let cfg = ExploreSimConfig {
+        max_steps: 8,
+        ..ExploreSimConfig::default()
+    };
+    for algorithm in &ALGORITHMS[..3] {
+        let mut local = LocalExplorer {
+            params: ExploreParams {
+                algorithm: *algorithm,
+                seed: 9,
+                ..ExploreParams::default()
+            },
+            predict: Some(served_prediction(client)),
+        };
+        let mut http = HttpExplorer {
+            client,
+            algorithm: *algorithm,
+            seed: 9,
+        };
+        let l = simulate_exploration(&truth, &starts, &cfg, &mut local)
+            .await
+            .unwrap();
+        let h = simulate_exploration(&truth, &starts, &cfg, &mut http)
+            .await
+            .unwrap();
+        assert_same_exploration(&l, &h, &format!("{algorithm:?}"));
+        assert!(
+            l.steps > 0 && l.accuracy.len() == l.steps + 1,
+            "{algorithm:?}: {l:?}"
+        );
+        assert!(l.coverage.last() > l.coverage.first(), "{algorithm:?}");
+    }
     server.stop().await;
 }

@@ -29,6 +29,9 @@ pub enum PlanError {
     },
     #[error("invalid parameter: {0}")]
     InvalidParameter(String),
+    /// A simulation's predictor could not predict; the planners never raise it themselves.
+    #[error("prediction failed: {0}")]
+    Prediction(String),
 }
 
 impl PlanError {
