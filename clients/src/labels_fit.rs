@@ -169,4 +169,22 @@ mod tests {
         assert!(rule.bias[1] > 0.0);
         assert_eq!(rule.classify(&painted), truth);
     }
+
+    #[test]
+    fn mismatched_inputs_and_an_empty_search_are_errors() {
+        let truth = ClassMap::filled(4, 4, Class::Free);
+        let painted = RgbImage::new(4, 3);
+        assert!(matches!(
+            FitSample::new(0, &painted, &truth, &[true; 16]),
+            Err(FitError::SizeMismatch)
+        ));
+        let painted = RgbImage::new(4, 4);
+        assert!(matches!(
+            FitSample::new(0, &painted, &truth, &[true; 15]),
+            Err(FitError::SizeMismatch)
+        ));
+        let s = vec![FitSample::new(0, &painted, &truth, &[true; 16]).unwrap()];
+        assert!(matches!(fit(&[], 9), Err(FitError::NothingToSearch)));
+        assert!(matches!(fit(&s, 1), Err(FitError::NothingToSearch)));
+    }
 }
