@@ -77,7 +77,8 @@ impl FromStr for MaskSpec {
     type Err = MapIoError;
 
     /// `visible:1,2,3` | `masked:0,13` | `grid:<rows>` | `fov_rings:2` (or `fov:2`) |
-    /// `pixel_mask:<base64>` | `unknown_cells` (or `unknown`). Validates as it parses.
+    /// `pixel_mask:<base64>` | `unknown_cells` (or `unknown`). Validates as it parses. A patch
+    /// listed twice in a query list counts once (a query string has no way to say "distinct").
     fn from_str(text: &str) -> Result<MaskSpec> {
         let err = |detail: &str| MapIoError::MaskParse {
             text: text.chars().take(64).collect(),
@@ -96,7 +97,8 @@ impl FromStr for MaskSpec {
                     s.parse::<usize>()
                         .map_err(|_| err(&format!("{s:?} is not a patch index")))
                 })
-                .collect()
+                .collect::<Result<BTreeSet<usize>>>()
+                .map(|set| set.into_iter().collect())
         };
         let spec = match kind {
             "visible" => MaskSpec::Visible {
@@ -441,6 +443,12 @@ mod tests {
             "visible: 1, 2,3".parse::<MaskSpec>().unwrap(),
             MaskSpec::Visible {
                 patches: vec![1, 2, 3]
+            }
+        );
+        assert_eq!(
+            "visible:9,4,9".parse::<MaskSpec>().unwrap(),
+            MaskSpec::Visible {
+                patches: vec![4, 9]
             }
         );
         assert_eq!(

@@ -146,6 +146,15 @@ pub struct ExploreDecision {
 }
 
 impl ExploreParams {
+    /// The default footprint on a `width x height` map: 48 px (3x3 patches), or the map's
+    /// shorter side on a smaller map.
+    pub fn default_footprint(width: usize, height: usize) -> usize {
+        ExploreParams::default()
+            .footprint
+            .min(width.min(height))
+            .max(1)
+    }
+
     pub fn validate(&self, width: usize, height: usize) -> Result<(), PlanError> {
         if self.footprint == 0 || self.footprint > width.min(height) {
             return Err(PlanError::invalid(format!(
@@ -672,7 +681,10 @@ mod tests {
             variance_threshold: Some(53.0),
             ..p
         };
-        assert_eq!(explore_step(&s, &explicit).unwrap().candidates, d.candidates);
+        assert_eq!(
+            explore_step(&s, &explicit).unwrap().candidates,
+            d.candidates
+        );
         let u = explore_step(&s, &params()).unwrap();
         assert_eq!(u.variance_threshold, None);
         for q in [0.0, 1.0, f32::NAN] {

@@ -73,10 +73,82 @@ impl Body {
 }
 
 pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
-    serde_json::from_slice(bytes).map_err(|e| match e.classify() {
-        serde_json::error::Category::Data => ApiError::Validation(format!("invalid request: {e}")),
-        _ => ApiError::Malformed(format!("malformed JSON: {e}")),
-    })
+    let e = match serde_json::from_slice(bytes) {
+        Ok(t) => return Ok(t),
+        Err(e) => e,
+    };
+    if e.classify() != serde_json::error::Category::Data {
+        return Err(ApiError::Malformed(format!("malformed JSON: {e}")));
+    }
+    // The slow path only for bodies serde refused: perhaps an integer written as `2.0`.
+    let mut value: serde_json::Value = serde_json::from_slice(bytes)
+        .map_err(|e| ApiError::Malformed(format!("malformed JSON: {e}")))?;
+    if integral_numbers(&mut value) {
+        if let Ok(t) = serde_json::from_value(value) {
+            return Ok(t);
+        }
+    }
+    Err(ApiError::Validation(format!("invalid request: {e}")))
+}
+
+/// JSON has one number type, and JSON Schema counts `2.0` as the integer 2; serde's integer
+/// types refuse it. Rewrites every integral number as an integer (float fields read integers
+/// alike) and says whether any changed.
+pub fn integral_numbers(v: &mut serde_json::Value) -> bool {
+    use serde_json::Value;
+    match v {
+        Value::Number(n) if n.is_f64() => {
+            let f = n.as_f64().unwrap_or(f64::NAN);
+            let as_int = if f.fract() != 0.0 {
+                None
+            } else if (0.0..u64::MAX as f64).contains(&f) {
+                Some(serde_json::Number::from(f as u64))
+            } else if (i64::MIN as f64..0.0).contains(&f) {
+                Some(serde_json::Number::from(f as i64))
+            } else {
+                None
+            };
+            match as_int {
+                Some(i) => {
+                    *n = i;
+                    true
+                }
+                None => false,
+            }
+        }
+        Value::Array(items) => items.iter_mut().fold(false, |c, x| integral_numbers(x) | c),
+        Value::Object(map) => map.values_mut().fold(false, |c, x| integral_numbers(x) | c),
+        _ => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, serde::Deserialize, PartialEq)]
+    struct Counts {
+        n: usize,
+        sigma: f32,
+        cells: Vec<i8>,
+    }
+
+    #[test]
+    fn integral_floats_read_as_integers_and_fractions_are_refused() {
+        let c: Counts = parse_json(br#"{"n": 14.0, "sigma": 2, "cells": [-1.0, 100]}"#).unwrap();
+        assert_eq!(
+            c,
+            Counts {
+                n: 14,
+                sigma: 2.0,
+                cells: vec![-1, 100]
+            }
+        );
+        let e = parse_json::<Counts>(br#"{"n": 14.5, "sigma": 2, "cells": []}"#).unwrap_err();
+        assert!(matches!(e, ApiError::Validation(_)), "{e:?}");
+        let e = parse_json::<Counts>(b"{").unwrap_err();
+        assert!(matches!(e, ApiError::Malformed(_)), "{e:?}");
+    }
 }
 
 /// Query parameters of type `T`, rejected as 422 with serde's message.

@@ -2,6 +2,7 @@
 //! answering in the caller's own terms (a grid for a grid, a map_server pair for a pair).
 
 use super::error::ApiError;
+use crate::inference::{self, UncertaintyParams};
 use super::wire::{GridAnswer, MapRequest, MapServerPayload};
 use crate::grid::ClassMap;
 use crate::mapio::map_server::{load_map_server, write_map_server};
@@ -11,6 +12,38 @@ use crate::mapio::{
     self, decode_map, encode, grid_to_classes, DecodeLimits, DecodedMap, MaskSpec, Modality,
     ModalityOptions, OccupancyGrid, Palette, PrepareOptions, Prepared,
 };
+
+/// The wire carries `f64`, the library computes in `f32`. A value in a range the library accepts
+/// stays in it when narrowed: a positive number too small for `f32` becomes the smallest positive
+/// one, a number just under 1 stays under 1, and a finite one stays finite, instead of rounding
+/// onto a bound the library refuses.
+pub fn narrow(v: f64) -> f32 {
+    let f = v as f32;
+    if v > 0.0 && f == 0.0 {
+        f32::MIN_POSITIVE
+    } else if v > 0.5 && v < 1.0 && f == 1.0 {
+        1.0 - f32::EPSILON / 2.0
+    } else if v.is_finite() && f.is_infinite() {
+        f32::MAX.copysign(f)
+    } else {
+        f
+    }
+}
+
+/// The uncertainty settings of a request, defaults filled in and checked.
+pub fn uncertainty_params(
+    n: Option<usize>,
+    sigma: Option<f64>,
+    seed: Option<u64>,
+) -> Result<UncertaintyParams, ApiError> {
+    let p = UncertaintyParams {
+        samples: n.unwrap_or(inference::DEFAULT_SAMPLES),
+        sigma: sigma.map(narrow).unwrap_or(inference::DEFAULT_SIGMA),
+        seed: seed.unwrap_or(0),
+    };
+    p.validate()?;
+    Ok(p)
+}
 
 /// A decoded request map, with what is needed to answer in the caller's format.
 pub struct LoadedMap {
@@ -30,6 +63,36 @@ impl MapRequest {
         self.mask.clone().unwrap_or_default()
     }
 
+    /// The uncertainty settings (only `/v1/uncertainty` uses them; every endpoint checks them).
+    pub fn uncertainty(&self) -> Result<UncertaintyParams, ApiError> {
+        uncertainty_params(self.n, self.sigma, self.seed)
+    }
+
+    fn threshold(&self) -> f32 {
+        self.threshold
+            .map(narrow)
+            .unwrap_or(mapio::mask::DEFAULT_THRESHOLD)
+    }
+
+    /// Checks every option that can be checked without the map, so that none is accepted
+    /// unread: threshold, palette, mask, grid thresholds, uncertainty settings.
+    pub fn check_options(&self) -> Result<(), ApiError> {
+        mapio::mask::validate_threshold(self.threshold())?;
+        self.palette()?;
+        self.mask().requested_patches()?;
+        self.thresholds.unwrap_or_default().validate()?;
+        self.uncertainty()?;
+        Ok(())
+    }
+
+    fn palette(&self) -> Result<Option<Palette>, ApiError> {
+        let Some(list) = &self.palette else {
+            return Ok(None);
+        };
+        let hex: Vec<&str> = list.iter().map(|c| c.0.as_str()).collect();
+        Ok(Some(Palette::parse_hex_list(&hex.join(","))?))
+    }
+
     /// Decodes the map (`raw`: a bare-image body read with these options) and frames it for the
     /// model under `mask`.
     pub fn prepare(
@@ -38,6 +101,7 @@ impl MapRequest {
         raw: Option<&[u8]>,
         mask: &MaskSpec,
     ) -> Result<Loaded, ApiError> {
+        self.check_options()?;
         let map = match raw {
             Some(bytes) => LoadedMap {
                 decoded: self.decode_image(bytes, limits)?,
@@ -47,7 +111,7 @@ impl MapRequest {
             None => self.load(limits)?,
         };
         let opts = PrepareOptions {
-            threshold: self.threshold.unwrap_or(mapio::mask::DEFAULT_THRESHOLD),
+            threshold: self.threshold(),
             limits: *limits,
             ..PrepareOptions::default()
         };
@@ -100,15 +164,8 @@ impl MapRequest {
         bytes: &[u8],
         limits: &DecodeLimits,
     ) -> Result<DecodedMap, ApiError> {
-        let palette = match &self.palette {
-            Some(list) => {
-                let hex: Vec<&str> = list.iter().map(|c| c.0.as_str()).collect();
-                Some(Palette::parse_hex_list(&hex.join(","))?)
-            }
-            None => None,
-        };
         let opts = ModalityOptions {
-            palette,
+            palette: self.palette()?,
             ..ModalityOptions::default()
         };
         Ok(decode_map(

@@ -16,7 +16,7 @@ use crate::planning::{
 };
 use crate::server::error::{ApiError, ErrorBody};
 use crate::server::extract::Body;
-use crate::server::payload::Loaded;
+use crate::server::payload::{narrow, uncertainty_params, Loaded};
 use crate::server::state::{Answer, SharedState};
 use crate::server::wire::{
     Coords, ExploreRequest, ExploreResponse, MapRequest, NavigateRequest, NavigateResponse,
@@ -48,13 +48,10 @@ impl Frame {
     }
 }
 
-fn uncertainty_params(o: Option<UncertaintyOptions>) -> UncertaintyParams {
+/// The step's uncertainty settings, checked whether or not the step needs them.
+fn uncertainty(o: Option<UncertaintyOptions>) -> Result<UncertaintyParams, ApiError> {
     let o = o.unwrap_or_default();
-    UncertaintyParams {
-        samples: o.n.unwrap_or(inference::DEFAULT_SAMPLES),
-        sigma: o.sigma.unwrap_or(inference::DEFAULT_SIGMA),
-        seed: o.seed.unwrap_or(0),
-    }
+    uncertainty_params(o.n, o.sigma, o.seed)
 }
 
 /// The known map of a planning request as classes, framed for predicting what is unknown.
@@ -105,6 +102,7 @@ pub async fn navigate(State(st): State<SharedState>, body: Body) -> Response {
     let s = st.clone();
     st.run("navigate", async move {
         let req: NavigateRequest = body.json()?;
+        let unc = uncertainty(req.uncertainty)?;
         let km = KnownMap::load(&s, &req.map)?;
         let frame = km.frame(req.coords);
         let (start, goal) = (
@@ -122,17 +120,21 @@ pub async fn navigate(State(st): State<SharedState>, body: Body) -> Response {
                 "unknown_policy needs a prediction, but `prediction` is false".into(),
             ));
         }
+        let given = req.costmap.unwrap_or_default();
+        // Its own `unknown` is overridden below, but checked like the rest: nothing is
+        // accepted unread.
+        given.validate()?;
         let params = NavigateParams {
             costmap: CostmapParams {
                 unknown: policy,
-                ..req.costmap.unwrap_or_default()
+                ..given
             },
             max_step: req.max_step.unwrap_or(NavigateParams::default().max_step),
         };
         params.costmap.validate()?;
         let (predicted, uncertainty, timings) = if use_prediction {
             let spread = matches!(policy, UnknownPolicy::PredictedWithPenalty { .. })
-                .then(|| Spread::Unobserved(uncertainty_params(req.uncertainty)));
+                .then_some(Spread::Unobserved(unc));
             let p = inference::predict_classes(&s.engine, &km.loaded.prepared, spread).await?;
             (Some(p.classes), p.variance, p.timings)
         } else {
@@ -196,6 +198,7 @@ pub async fn explore(State(st): State<SharedState>, body: Body) -> Response {
     let s = st.clone();
     st.run("explore", async move {
         let req: ExploreRequest = body.json()?;
+        let unc = uncertainty(req.uncertainty)?;
         let km = KnownMap::load(&s, &req.map)?;
         let frame = km.frame(req.coords);
         let robots = req
@@ -206,12 +209,18 @@ pub async fn explore(State(st): State<SharedState>, body: Body) -> Response {
         let defaults = ExploreParams::default();
         let params = ExploreParams {
             algorithm: req.algorithm,
-            footprint: req.footprint.unwrap_or(defaults.footprint),
+            footprint: req.footprint.unwrap_or(ExploreParams::default_footprint(
+                km.classes.width,
+                km.classes.height,
+            )),
             seed: req.seed.unwrap_or(defaults.seed),
             stable_tol: req.stable_tol.unwrap_or(defaults.stable_tol),
             distance: req.distance.unwrap_or(defaults.distance),
-            variance_threshold: req.variance_threshold,
-            variance_quantile: req.variance_quantile.unwrap_or(defaults.variance_quantile),
+            variance_threshold: req.variance_threshold.map(narrow),
+            variance_quantile: req
+                .variance_quantile
+                .map(narrow)
+                .unwrap_or(defaults.variance_quantile),
             ..defaults
         };
         let mut state = ExploreState {
@@ -226,7 +235,7 @@ pub async fn explore(State(st): State<SharedState>, body: Body) -> Response {
         state.validate_before_variance(&params)?;
         let wants_u2 = params.algorithm == ExploreAlgorithm::KMeansU2;
         let (predicted, timings) = if wants_u2 || req.predict.unwrap_or(true) {
-            let spread = wants_u2.then(|| Spread::Everywhere(uncertainty_params(req.uncertainty)));
+            let spread = wants_u2.then_some(Spread::Everywhere(unc));
             let p = inference::predict_classes(&s.engine, &km.loaded.prepared, spread).await?;
             state.variance = p.variance;
             (Some(p.classes), p.timings)

@@ -5,12 +5,13 @@ use axum::http::header::CONTENT_TYPE;
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 
-use crate::inference::{self, UncertaintyParams};
+use crate::inference;
 use crate::mapio::{self, encode, MaskSpec, OccupancyGrid, Prepared};
 use crate::server::error::{ApiError, ErrorBody};
-use crate::server::extract::{ApiQuery, Body, MediaType};
-use crate::server::payload::grid_answer;
+use crate::server::extract::{integral_numbers, ApiQuery, Body, MediaType};
+use crate::server::payload::{grid_answer, uncertainty_params};
 use crate::server::state::{Answer, SharedState};
+use crate::server::wire::predict::ImageBytes;
 use crate::server::wire::{
     GridAnswer, HexColour, InpaintOutput, InpaintQuery, InpaintResponse, MapQuery, MapRequest,
     MaskReport, OccupancyAnswer, OccupancyBody, OccupancyRequest, UncertaintyOutput,
@@ -54,11 +55,13 @@ fn base64_png(img: &image::RgbImage) -> Result<String, ApiError> {
 }
 
 /// Splits a body into a JSON request or a bare image read with the query's options; the bool
-/// says which.
+/// says which. The query is checked either way, so that no option is accepted unread.
 fn parse_body(body: &Body, query: &MapQuery) -> Result<(MapRequest, bool), ApiError> {
+    let from_query = query.to_request()?;
+    from_query.check_options()?;
     match body.media_type {
         MediaType::Json => Ok((body.json::<MapRequest>()?, false)),
-        MediaType::Png | MediaType::Pgm => Ok((query.to_request()?, true)),
+        MediaType::Png | MediaType::Pgm => Ok((from_query, true)),
         MediaType::Other => Err(ApiError::UnsupportedMediaType(
             "send application/json, image/png or image/x-portable-graymap".into(),
         )),
@@ -70,13 +73,13 @@ fn parse_body(body: &Body, query: &MapQuery) -> Result<(MapRequest, bool), ApiEr
     params(MapQuery, InpaintQuery),
     request_body(content(
         (MapRequest = "application/json"),
-        (Vec<u8> = "image/png"),
-        (Vec<u8> = "image/x-portable-graymap")
+        (ImageBytes = "image/png"),
+        (ImageBytes = "image/x-portable-graymap")
     )),
     responses(
         (status = 200, description = "prediction (JSON, or image/png for a bare-image request)",
             headers(("x-queue-time" = String), ("x-inference-time" = String), ("x-total-time" = String)),
-            content((InpaintResponse = "application/json"), (Vec<u8> = "image/png"))),
+            content((InpaintResponse = "application/json"), (ImageBytes = "image/png"))),
         (status = 400, description = "malformed body or image", body = ErrorBody),
         (status = 401, description = "missing or wrong API key", body = ErrorBody),
         (status = 413, description = "body over the payload limit", body = ErrorBody),
@@ -149,13 +152,13 @@ pub async fn inpaint(
     params(MapQuery, UncertaintyQuery),
     request_body(content(
         (MapRequest = "application/json"),
-        (Vec<u8> = "image/png"),
-        (Vec<u8> = "image/x-portable-graymap")
+        (ImageBytes = "image/png"),
+        (ImageBytes = "image/x-portable-graymap")
     )),
     responses(
         (status = 200, description = "variance map (JSON, or a PNG for a bare-image request)",
             headers(("x-queue-time" = String), ("x-inference-time" = String), ("x-total-time" = String)),
-            content((UncertaintyResponse = "application/json"), (Vec<u8> = "image/png"))),
+            content((UncertaintyResponse = "application/json"), (ImageBytes = "image/png"))),
         (status = 400, body = ErrorBody), (status = 401, body = ErrorBody), (status = 413, body = ErrorBody),
         (status = 415, body = ErrorBody), (status = 422, body = ErrorBody),
         (status = 429, body = ErrorBody, headers(("retry-after" = u64))), (status = 500, body = ErrorBody),
@@ -170,17 +173,13 @@ pub async fn uncertainty(
     let s = st.clone();
     st.run("uncertainty", async move {
         let (mut req, is_bare) = parse_body(&body, &q)?;
+        uncertainty_params(uq.n, uq.sigma, uq.seed)?;
         if is_bare {
             req.n = uq.n;
             req.sigma = uq.sigma;
             req.seed = uq.seed;
         }
-        let params = UncertaintyParams {
-            samples: req.n.unwrap_or(inference::DEFAULT_SAMPLES),
-            sigma: req.sigma.unwrap_or(inference::DEFAULT_SIGMA),
-            seed: req.seed.unwrap_or(0),
-        };
-        params.validate()?;
+        let params = req.uncertainty()?;
         let loaded = req.prepare(&s.limits, is_bare.then_some(&body.bytes[..]), &req.mask())?;
         let u = inference::uncertainty(&s.engine, &loaded.prepared, &params).await?;
         let (w, h) = (
@@ -235,7 +234,8 @@ pub async fn occupancy(State(st): State<SharedState>, body: Body) -> Response {
     st.run("occupancy", async move {
         // A bare grid (has `info` and `data`) or a request object; parsed by shape so that
         // serde's message names the field at fault.
-        let value: serde_json::Value = body.json()?;
+        let mut value: serde_json::Value = body.json()?;
+        integral_numbers(&mut value);
         let bare_grid = value.get("info").is_some() && value.get("data").is_some();
         let req: MapRequest = if bare_grid {
             let grid: OccupancyGrid = serde_json::from_value(value)

@@ -12,6 +12,8 @@ use crate::mapio::{EffectiveMask, MaskSpec, Modality, OccupancyGrid};
 /// The OpenAPI format of a base64 map image: JSON Schema cannot say "decodes to a PNG", so the
 /// format names it (a schema-driven generator needs a strategy for it).
 pub const IMAGE_FORMAT: &str = "map-image";
+/// The OpenAPI format of a map image sent as raw bytes.
+pub const IMAGE_BYTES_FORMAT: &str = "map-image-bytes";
 /// The OpenAPI format of a map_server YAML text.
 pub const YAML_FORMAT: &str = "map-server-yaml";
 
@@ -52,7 +54,7 @@ pub struct MapRequest {
     /// Known-pixel fraction a patch needs to be visible, in (0, 1]; default 1.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
-    pub threshold: Option<f32>,
+    pub threshold: Option<f64>,
     /// Occupancy thresholds for grids (fractions; ROS map_server trinary defaults).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub thresholds: Option<Thresholds>,
@@ -63,9 +65,10 @@ pub struct MapRequest {
     /// Uncertainty only: noise standard deviation in unit pixel range (default 0.05).
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 0.5)]
-    pub sigma: Option<f32>,
+    pub sigma: Option<f64>,
     /// Uncertainty only: noise seed (default 0); same request + seed = same answer.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(maximum = 18446744073709551615u64)]
     pub seed: Option<u64>,
     /// Uncertainty only: also return the variance as a JSON array (it is always in `variance_f32`).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
@@ -78,9 +81,9 @@ pub struct MapRequest {
 pub struct HexColour(pub String);
 
 /// 1..=256 distinct `#rrggbb` colours.
-fn palette_schema() -> utoipa::openapi::schema::Array {
+fn palette_schema() -> utoipa::openapi::schema::Schema {
     use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, SchemaType, Type};
-    ArrayBuilder::new()
+    let list = ArrayBuilder::new()
         .items(
             ObjectBuilder::new()
                 .schema_type(SchemaType::new(Type::String))
@@ -88,8 +91,8 @@ fn palette_schema() -> utoipa::openapi::schema::Array {
         )
         .min_items(Some(1))
         .max_items(Some(crate::mapio::palette::MAX_PALETTE))
-        .unique_items(true)
-        .build()
+        .unique_items(true);
+    super::nullable(list)
 }
 
 impl From<&str> for HexColour {
@@ -112,7 +115,7 @@ pub struct OccupancyRequest {
     /// Known-pixel fraction a patch needs to be visible, in (0, 1]; default 1.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
-    pub threshold: Option<f32>,
+    pub threshold: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub thresholds: Option<Thresholds>,
 }
@@ -150,8 +153,10 @@ pub enum OccupancyAnswer {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct GridAnswer {
     /// Same header and info (georeferencing unchanged); observed cells bit-identical.
+    #[schema(required = true)]
     pub occupancy_grid: Option<OccupancyGrid>,
     /// For map_server input: the YAML and the PGM (254 free / 0 occupied / 205 unknown), base64.
+    #[schema(required = true)]
     pub map_server: Option<MapServerPayload>,
 }
 

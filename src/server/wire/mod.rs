@@ -23,3 +23,12 @@ pub use predict::{
     UncertaintyResponse,
 };
 pub use probe::{Info, Limits, ModelInfo, ProbeStatus, Status};
+
+/// `schema` or `null`: what serde reads into an `Option` whose schema is written by hand.
+pub(crate) fn nullable(schema: impl Into<utoipa::openapi::schema::Schema>) -> utoipa::openapi::schema::Schema {
+    use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, SchemaType, Type};
+    OneOfBuilder::new()
+        .item(schema.into())
+        .item(ObjectBuilder::new().schema_type(SchemaType::new(Type::Null)))
+        .into()
+}

@@ -3,8 +3,10 @@
 //! which the planner does not carry, are stated here with the limits the planner enforces.
 
 use serde::{Deserialize, Serialize};
-use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, OneOfBuilder, Schema, SchemaType, Type};
-use utoipa::openapi::RefOr;
+use utoipa::openapi::schema::{
+    AllOfBuilder, ArrayBuilder, ObjectBuilder, OneOfBuilder, Schema, SchemaType, Type,
+};
+use utoipa::openapi::{Ref, RefOr};
 use utoipa::ToSchema;
 
 use super::map::{MapRequest, TimingsMs};
@@ -33,8 +35,9 @@ pub struct UncertaintyOptions {
     pub n: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 0.5)]
-    pub sigma: Option<f32>,
+    pub sigma: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(maximum = 18446744073709551615u64)]
     pub seed: Option<u64>,
 }
 
@@ -43,6 +46,7 @@ pub struct UncertaintyOptions {
 pub struct NavigateRequest {
     /// The robot's current knowledge: unknown pixels (transparent, or unknown grid cells) are
     /// what it has not observed.
+    #[schema(schema_with = plan_map_schema)]
     pub map: MapRequest,
     #[schema(schema_with = cell_schema)]
     pub robot: Cell,
@@ -55,11 +59,19 @@ pub struct NavigateRequest {
     pub prediction: Option<bool>,
     /// How unobserved cells are costed; default `{"kind": "predicted"}` with prediction,
     /// `{"kind": "free"}` without. `predicted_with_penalty` also computes the uncertainty.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(schema_with = unknown_policy_schema)]
+    #[serde(
+        default,
+        deserialize_with = "f32_params",
+        skip_serializing_if = "Option::is_none"
+    )]
+    #[schema(schema_with = optional_unknown_policy_schema)]
     pub unknown_policy: Option<UnknownPolicy>,
     /// Inflation and cost shape (pixels); `unknown` inside it is ignored in favour of `unknown_policy`.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        deserialize_with = "f32_params",
+        skip_serializing_if = "Option::is_none"
+    )]
     #[schema(schema_with = costmap_schema)]
     pub costmap: Option<CostmapParams>,
     /// Most moves in this step (default 16).
@@ -102,18 +114,21 @@ pub struct NavigateResponse {
 #[serde(deny_unknown_fields)]
 pub struct ExploreRequest {
     /// The team's merged knowledge; unknown pixels are unexplored.
+    #[schema(schema_with = plan_map_schema)]
     pub map: MapRequest,
     #[schema(schema_with = robots_schema)]
     pub robots: Vec<Cell>,
     #[serde(default)]
     pub coords: Coords,
     pub algorithm: ExploreAlgorithm,
-    /// Sensor footprint side in pixels (default 48 = 3x3 patches); at most the map's shorter side.
+    /// Sensor footprint side in pixels, at most the map's shorter side (default 48 = 3x3 patches,
+    /// or that side on a smaller map).
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 1)]
     pub footprint: Option<usize>,
     /// k-means seed (default 0).
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(maximum = 18446744073709551615u64)]
     pub seed: Option<u64>,
     /// Largest centre move in pixels that still counts as stable (default 1).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -122,11 +137,11 @@ pub struct ExploreRequest {
     /// KMeans-U2: explored cells whose variance exceeds this join the clustering. Default: the
     /// `variance_quantile` of the map's variance.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub variance_threshold: Option<f32>,
+    pub variance_threshold: Option<f64>,
     /// KMeans-U2 default threshold rule (default 0.9: the top 10 % most uncertain).
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, exclusive_maximum = 1.0)]
-    pub variance_quantile: Option<f32>,
+    pub variance_quantile: Option<f64>,
     /// Robot-to-target cost (default euclidean).
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(schema_with = distance_schema)]
@@ -167,11 +182,62 @@ pub struct ExploreResponse {
     pub timings_ms: TimingsMs,
 }
 
-fn number(min: f64, max: Option<f64>) -> ObjectBuilder {
+/// A map a planner can read: a [`MapRequest`] whose image, if any, is labelled (`occupancy`
+/// colours or `binary`).
+fn plan_map_schema() -> Schema {
+    let labelled = ObjectBuilder::new().property(
+        "modality",
+        super::nullable(strings(&["occupancy", "binary"])),
+    );
+    AllOfBuilder::new()
+        .item(Ref::from_schema_name("MapRequest"))
+        .item(labelled)
+        .into()
+}
+
+/// The planner's parameters are `f32`.
+const F32_MAX: f64 = f32::MAX as f64;
+
+/// The largest number in `v` beyond what an `f32` holds, if any.
+fn beyond_f32(v: &serde_json::Value) -> Option<f64> {
+    match v {
+        serde_json::Value::Number(n) => n.as_f64().filter(|x| x.abs() > F32_MAX),
+        serde_json::Value::Array(a) => a.iter().find_map(beyond_f32),
+        serde_json::Value::Object(o) => o.values().find_map(beyond_f32),
+        _ => None,
+    }
+}
+
+/// Reads planner parameters, whose numbers are `f32`, refusing numbers an `f32` cannot hold:
+/// serde would otherwise round them to the largest `f32` or to infinity depending on the
+/// number's path through the parser, so the accepted range would not be the documented one.
+fn f32_params<'de, D, T>(d: D) -> Result<Option<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: serde::de::DeserializeOwned,
+{
+    use serde::de::Error;
+    let Some(v) = Option::<serde_json::Value>::deserialize(d)? else {
+        return Ok(None);
+    };
+    if let Some(x) = beyond_f32(&v) {
+        return Err(D::Error::custom(format!(
+            "{x} is beyond the range of the planner's 32-bit numbers (at most {F32_MAX:e})"
+        )));
+    }
+    serde_json::from_value(v).map(Some).map_err(D::Error::custom)
+}
+
+fn number(min: f64, max: f64) -> ObjectBuilder {
     ObjectBuilder::new()
         .schema_type(SchemaType::new(Type::Number))
         .minimum(Some(min))
-        .maximum(max)
+        .maximum(Some(max))
+}
+
+/// Any number that reads as a finite `f32`.
+fn finite_f32() -> ObjectBuilder {
+    number(-F32_MAX, F32_MAX)
 }
 
 fn cell_object() -> ObjectBuilder {
@@ -234,7 +300,7 @@ fn strings(values: &[&str]) -> ObjectBuilder {
 }
 
 fn distance_schema() -> Schema {
-    strings(&["euclidean", "path_length"]).into()
+    super::nullable(strings(&["euclidean", "path_length"]))
 }
 
 fn limit_schema() -> Schema {
@@ -256,8 +322,8 @@ fn unknown_policy_schema() -> Schema {
             "kind",
             strings(&["predicted_with_penalty"]),
         )
-        .property("threshold", ObjectBuilder::new().schema_type(SchemaType::new(Type::Number)))
-        .property("penalty", number(0.0, Some(MAX_COST_FACTOR as f64)))
+        .property("threshold", finite_f32())
+        .property("penalty", number(0.0, MAX_COST_FACTOR as f64))
         .required("kind")
         .required("threshold")
         .required("penalty");
@@ -267,15 +333,19 @@ fn unknown_policy_schema() -> Schema {
         .into()
 }
 
+fn optional_unknown_policy_schema() -> Schema {
+    super::nullable(unknown_policy_schema())
+}
+
 /// Costmap shape; every field optional (defaults: no inscribed ring, inflation 3 px).
 fn costmap_schema() -> Schema {
-    let radius = || number(0.0, Some(MAX_INFLATION_RADIUS as f64));
-    ObjectBuilder::new()
+    let radius = || number(0.0, MAX_INFLATION_RADIUS as f64);
+    let params = ObjectBuilder::new()
         .schema_type(SchemaType::new(Type::Object))
         .property("inscribed_radius", radius())
         .property("inflation_radius", radius())
-        .property("inflation_weight", number(0.0, Some(MAX_COST_FACTOR as f64)))
-        .property("cost_scaling", number(0.0, None))
-        .property("unknown", unknown_policy_schema())
-        .into()
+        .property("inflation_weight", number(0.0, MAX_COST_FACTOR as f64))
+        .property("cost_scaling", number(0.0, F32_MAX))
+        .property("unknown", unknown_policy_schema());
+    super::nullable(params)
 }

@@ -6,6 +6,21 @@ use utoipa::{IntoParams, ToSchema};
 use super::map::{GridAnswer, MaskReport, TimingsMs};
 use crate::mapio::Modality;
 
+/// A bare map image (PNG or PGM bytes) as a body, the curl path; also a bare-image answer.
+pub struct ImageBytes;
+
+impl utoipa::PartialSchema for ImageBytes {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ObjectBuilder, SchemaFormat, SchemaType, Type};
+        ObjectBuilder::new()
+            .schema_type(SchemaType::new(Type::String))
+            .format(Some(SchemaFormat::Custom(super::map::IMAGE_BYTES_FORMAT.into())))
+            .into()
+    }
+}
+
+impl ToSchema for ImageBytes {}
+
 /// How to read a bare-image body (`content-type: image/png`), the curl path.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
@@ -21,7 +36,7 @@ pub struct MapQuery {
     pub fov_rings: Option<usize>,
     /// Known-pixel fraction for a patch to be visible, (0, 1].
     #[param(exclusive_minimum = 0.0, maximum = 1.0)]
-    pub threshold: Option<f32>,
+    pub threshold: Option<f64>,
     /// Comma-separated `#rrggbb` semantic palette (the `#` may be left out).
     #[param(pattern = r"^#?[0-9a-fA-F]{6}(,#?[0-9a-fA-F]{6})*$")]
     pub palette: Option<String>,
@@ -70,8 +85,8 @@ pub struct UncertaintyQuery {
     pub n: Option<usize>,
     /// Noise, unit pixel range (default 0.05).
     #[param(exclusive_minimum = 0.0, maximum = 0.5)]
-    pub sigma: Option<f32>,
-    #[param(minimum = 0)]
+    pub sigma: Option<f64>,
+    #[param(minimum = 0, maximum = 18446744073709551615u64)]
     pub seed: Option<u64>,
 }
 
