@@ -16,6 +16,26 @@ pub const GRID: usize = MAP_SIZE / PATCH;
 /// Patches in the default map.
 pub const NUM_PATCHES: usize = GRID * GRID;
 
+/// The pixel window `[x0, x1) x [y0, y1)` that a square sensor footprint of side `size` on pixel
+/// (x, y) of a `width` x `height` map covers: it starts `size / 2` before the centre, clamped at
+/// 0, and runs `size` long, clipped at the far edge. The one footprint rule: the simulated
+/// robots sense it, the training and evaluation masks reveal its patches.
+///
+/// Near the top and left edges the window slides inward instead of shrinking, so an observation
+/// is `size` pixels a side wherever the robot stands (a 48 px footprint is always 3x3 patches
+/// when aligned); the study results were measured with this rule.
+pub fn footprint_window(
+    x: usize,
+    y: usize,
+    size: usize,
+    width: usize,
+    height: usize,
+) -> (usize, usize, usize, usize) {
+    let x0 = x.saturating_sub(size / 2);
+    let y0 = y.saturating_sub(size / 2);
+    (x0, y0, (x0 + size).min(width), (y0 + size).min(height))
+}
+
 /// One of the three labels of a top-down map. Unknown is not a class: it is the mask.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 #[repr(u8)]
@@ -180,14 +200,12 @@ impl PatchGrid {
         v
     }
 
-    /// Patches touched by a square sensor footprint of `size` pixels centred on pixel (x, y).
+    /// Patches touched by the sensor footprint of `size` pixels on pixel (x, y)
+    /// ([`footprint_window`]).
     pub fn footprint(&self, x: usize, y: usize, size: usize) -> BTreeSet<usize> {
-        let half = size / 2;
-        let x0 = x.saturating_sub(half);
-        let y0 = y.saturating_sub(half);
-        let x1 = (x + size - half).min(self.cols * self.patch);
-        let y1 = (y + size - half).min(self.rows * self.patch);
-        if x1 == 0 || y1 == 0 || x0 >= x1 || y0 >= y1 {
+        let (x0, y0, x1, y1) =
+            footprint_window(x, y, size, self.cols * self.patch, self.rows * self.patch);
+        if x0 >= x1 || y0 >= y1 {
             return BTreeSet::new();
         }
         self.rect(
@@ -237,8 +255,15 @@ mod tests {
         let f = g.footprint(24 + 32, 24 + 32, 48);
         assert_eq!(f.len(), 9);
         assert!(f.contains(&g.index(2, 2)) && f.contains(&g.index(4, 4)));
-        // Clipped at the corner.
-        assert_eq!(g.footprint(0, 0, 48).len(), 4);
+        // At the top-left corner the window slides inward and keeps its 3x3 patches; at the
+        // bottom-right it is clipped.
+        assert_eq!(g.footprint(0, 0, 48).len(), 9);
+        assert_eq!(footprint_window(0, 0, 48, 224, 224), (0, 0, 48, 48));
+        assert_eq!(g.footprint(223, 223, 48).len(), 4);
+        assert_eq!(
+            footprint_window(223, 223, 48, 224, 224),
+            (199, 199, 224, 224)
+        );
     }
 
     #[test]

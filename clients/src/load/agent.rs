@@ -12,7 +12,7 @@ use rand::seq::SliceRandom;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use mapmae::grid::{Class, ClassMap, PatchGrid, MAP_SIZE, PATCH};
+use mapmae::grid::{footprint_window, Class, ClassMap, PatchGrid, MAP_SIZE, PATCH};
 use mapmae::planning::cell::MOVES;
 
 use super::verify::{fully_known_patches, Marker, Sent};
@@ -74,14 +74,9 @@ impl World {
         Some(w)
     }
 
-    /// Square window of side `footprint` centred on `(x, y)`, clipped to the map.
+    /// The sensor footprint's window on `(x, y)`, the one the studies' robots sense.
     fn window(&self, (x, y): (usize, usize)) -> (usize, usize, usize, usize) {
-        let half = self.footprint / 2;
-        let x0 = x.saturating_sub(half);
-        let y0 = y.saturating_sub(half);
-        let x1 = (x + self.footprint - half).min(self.truth.width);
-        let y1 = (y + self.footprint - half).min(self.truth.height);
-        (x0, y0, x1, y1)
+        footprint_window(x, y, self.footprint, self.truth.width, self.truth.height)
     }
 
     /// Marks the footprint around the robot as observed.

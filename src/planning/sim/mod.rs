@@ -2,7 +2,8 @@
 //! tests, the server's tests and the study clients. The rules are the step semantics of the
 //! [`crate::planning`] module docs.
 //!
-//! - [`sensing`]: a robot's knowledge ([`KnownMap`]), its sensor footprint and sensing;
+//! - [`sensing`]: a robot's knowledge ([`KnownMap`]) and sensing its footprint
+//!   ([`crate::grid::footprint_window`]);
 //! - [`motion`]: one robot's moves along a plan against the true map ([`advance`]);
 //! - [`navigation`]: the navigation loop ([`simulate_navigation`]);
 //! - [`exploration`]: the multi-robot exploration loop ([`simulate_exploration`]);
@@ -28,7 +29,7 @@ pub use motion::{advance, move_blocker, MoveRule, StepOutcome, StopReason};
 pub use navigation::{
     simulate_navigation, LocalNavigator, NavEnd, NavQuery, NavRun, NavSimConfig, NavigatePlanner,
 };
-pub use sensing::{check_footprint, footprint_window, sense, KnownMap, DEFAULT_FOOTPRINT};
+pub use sensing::{check_footprint, sense, KnownMap, DEFAULT_FOOTPRINT};
 
 use super::error::PlanError;
 use crate::grid::ClassMap;

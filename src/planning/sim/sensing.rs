@@ -1,6 +1,6 @@
 //! What a robot knows and how it learns more: the known map, the sensor footprint and sensing.
 
-use crate::grid::{Class, ClassMap};
+use crate::grid::{footprint_window, Class, ClassMap};
 use crate::planning::cell::{check_len, check_map, Cell};
 use crate::planning::costmap::CostmapInput;
 use crate::planning::error::PlanError;
@@ -67,24 +67,6 @@ impl KnownMap {
     }
 }
 
-/// The pixel window `[x0, x1) x [y0, y1)` a footprint of `size` centred on `c` covers: it starts
-/// `size / 2` before the centre, clamped at 0, and runs `size` long, clipped at the far edge.
-///
-/// Near the near edges the window slides inward instead of shrinking, so a robot there still
-/// observes `size` pixels a side: what one sensing reveals then does not depend on how close to
-/// the top-left border a robot stands, and the study results were measured with this rule.
-pub fn footprint_window(
-    c: Cell,
-    size: usize,
-    width: usize,
-    height: usize,
-) -> (usize, usize, usize, usize) {
-    let half = size / 2;
-    let x0 = c.x.saturating_sub(half);
-    let y0 = c.y.saturating_sub(half);
-    (x0, y0, (x0 + size).min(width), (y0 + size).min(height))
-}
-
 /// Rejects a true map that is malformed or of another size than the knowledge about it.
 pub(super) fn check_truth(truth: &ClassMap, known: &KnownMap) -> Result<(), PlanError> {
     check_map("true map", truth)?;
@@ -115,7 +97,8 @@ pub fn check_footprint(footprint: usize, width: usize, height: usize) -> Result<
     Ok(())
 }
 
-/// Reveals the true map in the footprint around `robot`; returns how many pixels were new.
+/// Reveals the true map in the footprint around `robot` ([`footprint_window`]); returns how many
+/// pixels were new.
 pub fn sense(
     truth: &ClassMap,
     known: &mut KnownMap,
@@ -126,7 +109,7 @@ pub fn sense(
     let (w, h) = (truth.width, truth.height);
     check_footprint(footprint, w, h)?;
     robot.check("robot", w, h)?;
-    let (x0, y0, x1, y1) = footprint_window(robot, footprint, w, h);
+    let (x0, y0, x1, y1) = footprint_window(robot.x, robot.y, footprint, w, h);
     let mut new = 0;
     for y in y0..y1 {
         for x in x0..x1 {
@@ -163,9 +146,10 @@ mod tests {
         assert_eq!(sense(&truth, &mut c, Cell::new(0, 0), 48).unwrap(), 48 * 48);
         assert!(c.is_known(Cell::new(47, 47)) && !c.is_known(Cell::new(48, 0)));
         // At the far corner it is clipped.
+        let mut far = KnownMap::unknown(224, 224);
         assert_eq!(
-            footprint_window(Cell::new(223, 223), 48, 224, 224),
-            (199, 199, 224, 224)
+            sense(&truth, &mut far, Cell::new(223, 223), 48).unwrap(),
+            25 * 25
         );
         assert!(sense(&truth, &mut c, Cell::new(0, 0), 225).is_err());
         assert!(sense(&truth, &mut c, Cell::new(0, 0), 2).is_err());
