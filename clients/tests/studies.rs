@@ -146,12 +146,16 @@ async fn explore_study_runs_every_algorithm_from_shared_starts() {
     let tmp = tempfile::tempdir().unwrap();
     let maps = maps(tmp.path());
     let server = start("nearest".into()).await;
+    let defaults = ExploreConfig::default();
     let cfg = ExploreConfig {
         runs: 1,
-        max_steps: 6,
+        sim: ExploreSimConfig {
+            max_steps: 6,
+            ..defaults.sim
+        },
         out_dir: tmp.path().join("explore"),
         quiet: true,
-        ..ExploreConfig::default()
+        ..defaults
     };
     let r = explore::run(&server.client, &maps, &cfg).await.unwrap();
     assert_eq!((r.ran, r.rows.len()), (8, 8));
@@ -173,7 +177,7 @@ async fn explore_study_runs_every_algorithm_from_shared_starts() {
     for row in &r.rows {
         let cov = floats_from_field(&row.coverage_curve).unwrap();
         let acc = floats_from_field(&row.accuracy_curve).unwrap();
-        assert!(row.steps <= cfg.max_steps, "{row:?}");
+        assert!(row.steps <= cfg.sim.max_steps, "{row:?}");
         assert_eq!(cov.len(), row.steps + 1, "{row:?}");
         assert_eq!(acc.len(), row.steps + 1, "{row:?}");
         assert!(
@@ -188,9 +192,9 @@ async fn explore_study_runs_every_algorithm_from_shared_starts() {
             assert!(
                 row.reached && c >= row.initial_coverage - 1e-9 && c <= row.final_coverage + 1e-9
             );
-            assert!(acc.iter().any(|&a| a >= cfg.target - 1e-4));
+            assert!(acc.iter().any(|&a| a >= cfg.sim.target - 1e-4));
         } else {
-            assert!(!row.reached && acc.iter().all(|&a| a < cfg.target + 1e-4));
+            assert!(!row.reached && acc.iter().all(|&a| a < cfg.sim.target + 1e-4));
         }
         assert!(["target", "done", "cap", "stalled"].contains(&row.stop.as_str()));
         moved += usize::from(row.final_coverage > row.initial_coverage);

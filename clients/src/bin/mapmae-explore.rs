@@ -8,6 +8,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
+use mapmae::planning::sim::ExploreSimConfig;
 use mapmae_clients::studies::cli::{self, StudyArgs};
 use mapmae_clients::studies::explore::{self, ExploreConfig};
 
@@ -66,12 +67,14 @@ async fn main() -> ExitCode {
             algorithms,
             runs: args.runs,
             robots: args.robots,
-            footprint: args.footprint,
-            max_step: args.max_step,
-            max_steps: args.max_steps,
-            target: args.target,
-            stop_at_target: !args.run_to_end,
-            until_target: !args.stop_when_stable,
+            sim: ExploreSimConfig {
+                footprint: args.footprint,
+                max_step: args.max_step,
+                max_steps: args.max_steps,
+                target: args.target,
+                stop_at_target: !args.run_to_end,
+                until_target: !args.stop_when_stable,
+            },
             seed: args.study.seed,
             out_dir: args.study.out_dir("results/explore"),
             quiet: args.study.quiet,

@@ -103,16 +103,8 @@ pub struct ExploreConfig {
     /// Runs (start sets) per map.
     pub runs: usize,
     pub robots: usize,
-    pub footprint: usize,
-    /// Most moves per robot per step.
-    pub max_step: usize,
-    /// Step cap per run.
-    pub max_steps: usize,
-    /// Accuracy the prediction must reach.
-    pub target: f64,
-    pub stop_at_target: bool,
-    /// Ignore a `done` that only says the k-means centres have stabilised (see [`run_one`]).
-    pub until_target: bool,
+    /// Footprint, step length and cap, target accuracy and when a run stops.
+    pub sim: ExploreSimConfig,
     pub seed: u64,
     /// Maps whose largest free region is smaller are skipped (nothing to explore).
     pub min_free: usize,
@@ -129,12 +121,12 @@ impl Default for ExploreConfig {
             algorithms: ALGORITHMS.to_vec(),
             runs: 10,
             robots: 3,
-            footprint: mapmae::planning::sim::DEFAULT_FOOTPRINT,
-            max_step: 16,
-            max_steps: 200,
-            target: 0.95,
-            stop_at_target: true,
-            until_target: true,
+            sim: ExploreSimConfig {
+                max_steps: 200,
+                stop_at_target: true,
+                until_target: true,
+                ..ExploreSimConfig::default()
+            },
             seed: 0,
             min_free: 2000,
             min_connected: 0.9,
@@ -191,20 +183,12 @@ pub async fn run_one(
     seed: u64,
     cfg: &ExploreConfig,
 ) -> Result<ExploreRun, StudyError> {
-    let sim = ExploreSimConfig {
-        footprint: cfg.footprint,
-        max_step: cfg.max_step,
-        max_steps: cfg.max_steps,
-        target: cfg.target,
-        stop_at_target: cfg.stop_at_target,
-        until_target: cfg.until_target,
-    };
     let mut planner = HttpExplorer {
         client,
         algorithm,
         seed,
     };
-    simulate_exploration(truth, starts, &sim, &mut planner).await
+    simulate_exploration(truth, starts, &cfg.sim, &mut planner).await
 }
 
 #[derive(Debug, Clone)]
@@ -231,10 +215,10 @@ pub async fn run(
             "need at least one algorithm and one run",
         ));
     }
-    if !(cfg.target > 0.0 && cfg.target <= 1.0) {
+    if !(cfg.sim.target > 0.0 && cfg.sim.target <= 1.0) {
         return Err(StudyError::invalid(format!(
             "target accuracy {} must be in (0, 1]",
-            cfg.target
+            cfg.sim.target
         )));
     }
     let mut kept = Vec::new();
@@ -304,7 +288,7 @@ pub async fn run(
         .filter(|r| wanted.contains(&r.key()))
         .cloned()
         .collect();
-    let mut md = markdown(&rows, &cfg.algorithms, cfg.target);
+    let mut md = markdown(&rows, &cfg.algorithms, cfg.sim.target);
     if !skipped_maps.is_empty() {
         md.push_str(&format!(
             "\n{} map(s) skipped: free region under {} px or under {:.0} % of the free space.\n",

@@ -159,7 +159,10 @@ pub(super) fn write_figures(
         let path = cfg.out_dir.join(file);
         save_png(
             &histogram_panels(
-                &format!("COVERAGE AT {:.0}% ACCURACY ({what})", cfg.target * 100.0),
+                &format!(
+                    "COVERAGE AT {:.0}% ACCURACY ({what})",
+                    cfg.sim.target * 100.0
+                ),
                 "COVERAGE (FRACTION OF NON-OUTSIDE PIXELS OBSERVED)",
                 &panels,
                 0.0,
@@ -197,7 +200,7 @@ pub(super) fn write_figures(
             &series,
             (0.0, 1.0),
             (((lo * 20.0).floor() / 20.0).clamp(0.0, 0.9), 1.0),
-            Some(cfg.target),
+            Some(cfg.sim.target),
         ),
         &curves,
     )?;
