@@ -364,7 +364,9 @@ async fn local_and_http_planners_give_identical_runs() {
         assert!(l.steps > 1 && l.reached, "{policy:?}: {l:?}");
         surprised += l.surprises + l.fallbacks;
     }
-    eprintln!("navigation: {surprised} surprises and fallbacks in all");
+    // The predictive run must have hit what only it can: a wall the prediction hid, or a step
+    // the prediction walled off; otherwise only the optimistic rules were compared.
+    assert!(surprised > 0, "no surprise and no fallback to compare");
     let starts = start_cells(&truth, 3, 5).unwrap();
     let cfg = ExploreSimConfig {
         max_steps: 8,
