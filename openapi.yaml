@@ -68,65 +68,57 @@ paths:
       parameters:
       - name: modality
         in: query
-        description: rgb | semantic | binary | occupancy (default).
+        description: How to read the image (default occupancy).
         required: false
         schema:
           type: string
+          enum:
+          - rgb
+          - semantic
+          - binary
+          - occupancy
       - name: mask
         in: query
-        description: 'A mask in query form: `fov_rings:2`, `visible:1,2,3`, `masked:0,13`, `grid:<rows>`, `unknown_cells`.'
+        description: 'A mask in query form: `fov_rings:2`, `visible:1,2,3`, `masked:0,13`, `grid:<14 rows split by />`, `unknown_cells`.'
         required: false
         schema:
           type: string
+          pattern: ^(unknown_cells|unknown|(fov_rings|fov):[1-3]|(visible|masked):((1[0-8][0-9]|19[0-5]|[1-9]?[0-9])(,(1[0-8][0-9]|19[0-5]|[1-9]?[0-9]))*)?|grid:([01#.]{14}/){13}[01#.]{14})$
       - name: fov_rings
         in: query
-        description: Shortcut for `mask=fov_rings:N` (1..=3).
+        description: Shortcut for `mask=fov_rings:N`, used when `mask` is absent.
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 3
+          minimum: 1
       - name: threshold
         in: query
         description: Known-pixel fraction for a patch to be visible, (0, 1].
         required: false
         schema:
           type: number
-          format: float
+          format: double
+          maximum: 1
+          exclusiveMinimum: 0
       - name: palette
         in: query
-        description: Comma-separated `#rrggbb` semantic palette.
+        description: Comma-separated `#rrggbb` semantic palette (the `#` may be left out).
         required: false
         schema:
           type: string
+          pattern: ^#?[0-9a-fA-F]{6}(,#?[0-9a-fA-F]{6})*$
       - name: output
         in: query
-        description: |-
-          What a bare-image answer contains: composite (default), prediction, labels; for
-          /v1/uncertainty: heatmap (default) or mean.
+        description: What a bare-image answer contains (default composite).
         required: false
         schema:
           type: string
-      - name: n
-        in: query
-        description: Uncertainty samples (2..=32).
-        required: false
-        schema:
-          type: integer
-          minimum: 0
-      - name: sigma
-        in: query
-        description: Uncertainty noise, unit pixel range (0, 0.5].
-        required: false
-        schema:
-          type: number
-          format: float
-      - name: seed
-        in: query
-        required: false
-        schema:
-          type: integer
-          format: int64
-          minimum: 0
+          description: What a bare-image `/v1/inpaint` answers with.
+          enum:
+          - composite
+          - prediction
+          - labels
       requestBody:
         content:
           application/json:
@@ -134,21 +126,39 @@ paths:
               $ref: '#/components/schemas/MapRequest'
           image/png:
             schema:
-              type: array
-              items:
-                type: integer
-                format: int32
-                minimum: 0
+              $ref: '#/components/schemas/ImageBytes'
+          image/x-portable-graymap:
+            schema:
+              $ref: '#/components/schemas/ImageBytes'
         required: true
       responses:
         '200':
           description: prediction (JSON, or image/png for a bare-image request)
+          headers:
+            x-inference-time:
+              schema:
+                type: string
+            x-queue-time:
+              schema:
+                type: string
+            x-total-time:
+              schema:
+                type: string
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/InpaintResponse'
+            image/png:
+              schema:
+                $ref: '#/components/schemas/ImageBytes'
         '400':
           description: malformed body or image
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
+          description: missing or wrong API key
           content:
             application/json:
               schema:
@@ -173,6 +183,18 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '429':
           description: overloaded; see Retry-After
+          headers:
+            retry-after:
+              schema:
+                type: integer
+                format: int64
+                minimum: 0
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '500':
+          description: internal error
           content:
             application/json:
               schema:
@@ -196,20 +218,35 @@ paths:
       summary: 'ROS in, ROS out: the same OccupancyGrid (or map_server pair) with unknown cells predicted.'
       operationId: occupancy
       requestBody:
-        description: a nav_msgs/OccupancyGrid JSON, or {occupancy_grid | map_server, mask, threshold, thresholds}
+        description: a nav_msgs/OccupancyGrid JSON, or a request object
         content:
           application/json:
             schema:
-              type: object
+              $ref: '#/components/schemas/OccupancyBody'
         required: true
       responses:
         '200':
           description: the grid with unknown cells predicted (same header and info)
+          headers:
+            x-inference-time:
+              schema:
+                type: string
+            x-queue-time:
+              schema:
+                type: string
+            x-total-time:
+              schema:
+                type: string
           content:
             application/json:
               schema:
-                type: object
+                $ref: '#/components/schemas/OccupancyAnswer'
         '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
           content:
             application/json:
               schema:
@@ -230,6 +267,17 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '429':
+          headers:
+            retry-after:
+              schema:
+                type: integer
+                format: int64
+                minimum: 0
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '500':
           content:
             application/json:
               schema:
@@ -258,11 +306,26 @@ paths:
         required: true
       responses:
         '200':
+          headers:
+            x-inference-time:
+              schema:
+                type: string
+            x-queue-time:
+              schema:
+                type: string
+            x-total-time:
+              schema:
+                type: string
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ExploreResponse'
         '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
           content:
             application/json:
               schema:
@@ -278,12 +341,23 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: zero or too many robots, robot in a wall, footprint larger than the map, bad parameters
+          description: robot in a wall, footprint larger than the map, bad parameters
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '429':
+          headers:
+            retry-after:
+              schema:
+                type: integer
+                format: int64
+                minimum: 0
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '500':
           content:
             application/json:
               schema:
@@ -314,11 +388,26 @@ paths:
         required: true
       responses:
         '200':
+          headers:
+            x-inference-time:
+              schema:
+                type: string
+            x-queue-time:
+              schema:
+                type: string
+            x-total-time:
+              schema:
+                type: string
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/NavigateResponse'
         '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
           content:
             application/json:
               schema:
@@ -334,12 +423,23 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: robot in a wall, goal outside the map, no path, bad parameters
+          description: robot in a wall, goal outside the map, bad parameters (`validation`); no route (`no_path`)
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '429':
+          headers:
+            retry-after:
+              schema:
+                type: integer
+                format: int64
+                minimum: 0
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '500':
           content:
             application/json:
               schema:
@@ -363,64 +463,80 @@ paths:
       parameters:
       - name: modality
         in: query
-        description: rgb | semantic | binary | occupancy (default).
+        description: How to read the image (default occupancy).
         required: false
         schema:
           type: string
+          enum:
+          - rgb
+          - semantic
+          - binary
+          - occupancy
       - name: mask
         in: query
-        description: 'A mask in query form: `fov_rings:2`, `visible:1,2,3`, `masked:0,13`, `grid:<rows>`, `unknown_cells`.'
+        description: 'A mask in query form: `fov_rings:2`, `visible:1,2,3`, `masked:0,13`, `grid:<14 rows split by />`, `unknown_cells`.'
         required: false
         schema:
           type: string
+          pattern: ^(unknown_cells|unknown|(fov_rings|fov):[1-3]|(visible|masked):((1[0-8][0-9]|19[0-5]|[1-9]?[0-9])(,(1[0-8][0-9]|19[0-5]|[1-9]?[0-9]))*)?|grid:([01#.]{14}/){13}[01#.]{14})$
       - name: fov_rings
         in: query
-        description: Shortcut for `mask=fov_rings:N` (1..=3).
+        description: Shortcut for `mask=fov_rings:N`, used when `mask` is absent.
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 3
+          minimum: 1
       - name: threshold
         in: query
         description: Known-pixel fraction for a patch to be visible, (0, 1].
         required: false
         schema:
           type: number
-          format: float
+          format: double
+          maximum: 1
+          exclusiveMinimum: 0
       - name: palette
         in: query
-        description: Comma-separated `#rrggbb` semantic palette.
+        description: Comma-separated `#rrggbb` semantic palette (the `#` may be left out).
         required: false
         schema:
           type: string
+          pattern: ^#?[0-9a-fA-F]{6}(,#?[0-9a-fA-F]{6})*$
       - name: output
         in: query
-        description: |-
-          What a bare-image answer contains: composite (default), prediction, labels; for
-          /v1/uncertainty: heatmap (default) or mean.
+        description: What a bare-image answer contains (default heatmap).
         required: false
         schema:
           type: string
+          description: What a bare-image `/v1/uncertainty` answers with.
+          enum:
+          - heatmap
+          - mean
       - name: n
         in: query
-        description: Uncertainty samples (2..=32).
+        description: Samples (default 8).
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 32
+          minimum: 2
       - name: sigma
         in: query
-        description: Uncertainty noise, unit pixel range (0, 0.5].
+        description: Noise, unit pixel range (default 0.05).
         required: false
         schema:
           type: number
-          format: float
+          format: double
+          maximum: 0.5
+          exclusiveMinimum: 0
       - name: seed
         in: query
         required: false
         schema:
           type: integer
           format: int64
+          maximum: 18446744073709551615
           minimum: 0
       requestBody:
         content:
@@ -429,20 +545,37 @@ paths:
               $ref: '#/components/schemas/MapRequest'
           image/png:
             schema:
-              type: array
-              items:
-                type: integer
-                format: int32
-                minimum: 0
+              $ref: '#/components/schemas/ImageBytes'
+          image/x-portable-graymap:
+            schema:
+              $ref: '#/components/schemas/ImageBytes'
         required: true
       responses:
         '200':
-          description: variance map (JSON, or a heatmap PNG for a bare-image request)
+          description: variance map (JSON, or a PNG for a bare-image request)
+          headers:
+            x-inference-time:
+              schema:
+                type: string
+            x-queue-time:
+              schema:
+                type: string
+            x-total-time:
+              schema:
+                type: string
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/UncertaintyResponse'
+            image/png:
+              schema:
+                $ref: '#/components/schemas/ImageBytes'
         '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
           content:
             application/json:
               schema:
@@ -463,6 +596,17 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '429':
+          headers:
+            retry-after:
+              schema:
+                type: integer
+                format: int64
+                minimum: 0
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '500':
           content:
             application/json:
               schema:
@@ -479,18 +623,13 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
 components:
   schemas:
-    CellXY:
-      type: object
-      required:
-      - x
-      - y
-      properties:
-        x:
-          type: integer
-          minimum: 0
-        y:
-          type: integer
-          minimum: 0
+    Convention:
+      type: string
+      description: How cell values encode occupancy.
+      enum:
+      - auto
+      - percent
+      - binary
     Coords:
       type: string
       description: |-
@@ -499,6 +638,27 @@ components:
       enum:
       - image
       - grid
+    EffectiveMask:
+      type: object
+      description: The mask actually applied to one 224x224 frame, as the response states it.
+      required:
+      - visible
+      - mask_ratio
+      - grid_string
+      properties:
+        grid_string:
+          type: string
+          description: '`visible` as a 14x14 grid string (see [`grid_string`]).'
+        mask_ratio:
+          type: number
+          format: float
+          description: Fraction of patches hidden from the model.
+        visible:
+          type: array
+          items:
+            type: integer
+            minimum: 0
+          description: Visible patch indices, ascending.
     ErrorBody:
       type: object
       required:
@@ -509,10 +669,38 @@ components:
           type: string
           description: What went wrong and what to send instead.
         error_type:
-          type: string
-          description: |-
-            Machine-readable kind: malformed, too_large, unsupported_media_type, validation,
-            unauthorized, not_found, overloaded, unavailable, timeout, internal.
+          $ref: '#/components/schemas/ErrorKind'
+          description: Machine-readable kind; clients branch on this, never on `error`.
+    ErrorKind:
+      type: string
+      description: |-
+        What kind of failure an error answer reports; one kind per way a client must react (fix the
+        request, stop planning this route, back off and retry, wait for readiness, ...).
+      enum:
+      - bad_request
+      - payload_too_large
+      - unsupported_media_type
+      - validation
+      - no_path
+      - unauthorized
+      - not_found
+      - method_not_allowed
+      - overloaded
+      - not_ready
+      - timeout
+      - internal
+    ExploreAlgorithm:
+      type: string
+      enum:
+      - lawnmower
+      - kmeans_u
+      - kmeans_r
+      - kmeans_u2
+    ExplorePhase:
+      type: string
+      enum:
+      - explore
+      - return
     ExploreRequest:
       type: object
       required:
@@ -521,30 +709,39 @@ components:
       - algorithm
       properties:
         algorithm:
-          type: string
-          description: lawnmower | kmeans_u | kmeans_r | kmeans_u2
-          example: kmeans_u2
+          $ref: '#/components/schemas/ExploreAlgorithm'
         coords:
           $ref: '#/components/schemas/Coords'
         distance:
-          type:
-          - string
-          - 'null'
-          description: euclidean (default) or path_length.
+          oneOf:
+          - type: string
+            enum:
+            - euclidean
+            - path_length
+          - type: 'null'
         footprint:
           type:
           - integer
           - 'null'
-          description: Sensor footprint side in pixels (default 48 = 3x3 patches).
-          minimum: 0
+          description: |-
+            Sensor footprint side in pixels, at most the map's shorter side (default 48 = 3x3 patches,
+            or that side on a smaller map).
+          minimum: 1
         map:
-          $ref: '#/components/schemas/MapRequest'
-          description: The team's merged knowledge; unknown pixels are unexplored.
+          allOf:
+          - $ref: '#/components/schemas/MapRequest'
+          - type: object
+            properties:
+              modality:
+                oneOf:
+                - type: string
+                  enum:
+                  - occupancy
+                  - binary
+                - type: 'null'
         phase:
-          type:
-          - string
-          - 'null'
-          description: The `phase` of the previous step's answer (explore | return).
+          $ref: '#/components/schemas/ExplorePhase'
+          description: The `phase` of the previous step's answer.
         predict:
           type:
           - boolean
@@ -554,17 +751,38 @@ components:
           type: array
           items:
             type: object
-          description: The `centres` of the previous step's answer (empty on the first step).
+            required:
+            - x
+            - y
+            properties:
+              x:
+                type: number
+              y:
+                type: number
+          maxItems: 64
         robots:
           type: array
           items:
-            $ref: '#/components/schemas/CellXY'
+            type: object
+            required:
+            - x
+            - y
+            properties:
+              x:
+                type: integer
+                minimum: 0
+              y:
+                type: integer
+                minimum: 0
+          maxItems: 64
+          minItems: 1
         seed:
           type:
           - integer
           - 'null'
           format: int64
           description: k-means seed (default 0).
+          maximum: 18446744073709551615
           minimum: 0
         stable_tol:
           type:
@@ -572,6 +790,7 @@ components:
           - 'null'
           format: double
           description: Largest centre move in pixels that still counts as stable (default 1).
+          minimum: 0
         uncertainty:
           oneOf:
           - $ref: '#/components/schemas/UncertaintyOptions'
@@ -580,13 +799,15 @@ components:
           type:
           - number
           - 'null'
-          format: float
-          description: 'KMeans-U2 default threshold rule, in (0, 1): default 0.9 (the top 10 % most uncertain).'
+          format: double
+          description: 'KMeans-U2 default threshold rule (default 0.9: the top 10 % most uncertain).'
+          exclusiveMaximum: 1
+          exclusiveMinimum: 0
         variance_threshold:
           type:
           - number
           - 'null'
-          format: float
+          format: double
           description: |-
             KMeans-U2: explored cells whose variance exceeds this join the clustering. Default: the
             `variance_quantile` of the map's variance.
@@ -623,6 +844,14 @@ components:
           type: array
           items:
             type: object
+            required:
+            - x
+            - y
+            properties:
+              x:
+                type: number
+              y:
+                type: number
         done:
           type: boolean
         explored_fraction:
@@ -630,7 +859,7 @@ components:
           format: double
           description: Fraction of pixels observed.
         phase:
-          type: string
+          $ref: '#/components/schemas/ExplorePhase'
         prediction_png:
           type:
           - string
@@ -641,8 +870,17 @@ components:
         targets:
           type: array
           items:
-            $ref: '#/components/schemas/CellXY'
-          description: One target per robot, in the robots' order.
+            type: object
+            required:
+            - x
+            - y
+            properties:
+              x:
+                type: integer
+                minimum: 0
+              y:
+                type: integer
+                minimum: 0
         timings_ms:
           $ref: '#/components/schemas/TimingsMs'
         variance_threshold:
@@ -650,9 +888,61 @@ components:
           - number
           - 'null'
           format: float
+          description: 'KMeans-U2: the variance threshold the step used.'
+    Framing:
+      type: object
+      description: 'How a map was framed: serialisable so a response can state it, and all `unframe` needs.'
+      required:
+      - mode
+      - map_width
+      - map_height
+      - tile_size
+      - overlap
+      - xs
+      - ys
+      - tiles
+      properties:
+        map_height:
+          type: integer
+          minimum: 0
+        map_width:
+          type: integer
+          minimum: 0
+        mode:
+          $ref: '#/components/schemas/FramingMode'
+        overlap:
+          type: integer
+          minimum: 0
+        tile_size:
+          type: integer
+          minimum: 0
+        tiles:
+          type: array
+          items:
+            $ref: '#/components/schemas/TileRect'
+          description: Every tile's corner, index = row * xs.len() + col.
+        xs:
+          type: array
+          items:
+            type: integer
+            minimum: 0
+          description: Tile x offsets (columns) and y offsets (rows); tiles are row-major over these.
+        ys:
+          type: array
+          items:
+            type: integer
+            minimum: 0
+    FramingMode:
+      type: string
+      enum:
+      - letterbox
+      - tiles
     GridAnswer:
       type: object
       description: The predicted map in the caller's own format when it came as a grid.
+      required:
+      - occupancy_grid
+      - map_server
       properties:
         map_server:
           oneOf:
@@ -660,10 +950,41 @@ components:
             description: 'For map_server input: the YAML and the PGM (254 free / 0 occupied / 205 unknown), base64.'
           - type: 'null'
         occupancy_grid:
+          oneOf:
+          - $ref: '#/components/schemas/OccupancyGrid'
+            description: Same header and info (georeferencing unchanged); observed cells bit-identical.
+          - type: 'null'
+    GridHeader:
+      type: object
+      description: |-
+        `std_msgs/Header`. `stamp` is kept as opaque JSON because ROS 1 (`secs`, `nsecs`) and ROS 2
+        (`sec`, `nanosec`) spell it differently and we only echo it; other fields (ROS 1 `seq`) ride
+        along in `extra` so the header comes back exactly as sent.
+      properties:
+        frame_id:
+          type: string
+        stamp:
           type:
           - object
           - 'null'
-          description: Same header and info (georeferencing unchanged); observed cells bit-identical.
+    GridPoint:
+      type: object
+      required:
+      - x
+      - y
+      properties:
+        x:
+          type: number
+          format: double
+        y:
+          type: number
+          format: double
+        z:
+          type: number
+          format: double
+    ImageBytes:
+      type: string
+      format: map-image-bytes
     Info:
       type: object
       required:
@@ -726,7 +1047,7 @@ components:
         mask:
           $ref: '#/components/schemas/MaskReport'
         modality:
-          type: string
+          $ref: '#/components/schemas/Modality'
         model:
           type: string
         palette:
@@ -790,76 +1111,132 @@ components:
         workers:
           type: integer
           minimum: 0
-    MapRequest:
+    MapMetaData:
       type: object
-      description: The map and how to read it. Exactly one of `image`, `occupancy_grid`, `map_server`.
+      description: '`nav_msgs/MapMetaData`. Numbers are `f64` so whatever the caller wrote comes back verbatim.'
+      required:
+      - resolution
+      - width
+      - height
       properties:
-        image:
-          type:
-          - string
-          - 'null'
-          description: Base64 PNG or PGM (a `data:` URL is fine). Fully transparent pixels are unknown.
-        map_server:
-          oneOf:
-          - $ref: '#/components/schemas/MapServerPayload'
-          - type: 'null'
-        mask:
+        height:
+          type: integer
+          format: int32
+          minimum: 1
+        map_load_time:
           type:
           - object
           - 'null'
-          description: 'Which patches the model sees; default `{"mode": "unknown_cells"}`.'
-        modality:
-          type:
-          - string
-          - 'null'
-          description: 'How to read `image`: rgb, semantic, binary or occupancy (3-class colours, the default).'
-          example: occupancy
-        n:
-          type:
-          - integer
-          - 'null'
-          description: 'Uncertainty only: samples (2..=32, default 8).'
-          minimum: 0
-        occupancy_grid:
-          type:
-          - object
-          - 'null'
-          description: A `nav_msgs/OccupancyGrid` as JSON (-1 unknown, 0..100; grid row 0 at the bottom).
-        palette:
-          type:
-          - array
-          - 'null'
-          items:
-            type: string
-          description: 'Semantic label colours as `#rrggbb`; default: the distinct visible colours.'
-        seed:
-          type:
-          - integer
-          - 'null'
-          format: int64
-          description: 'Uncertainty only: noise seed (default 0); same request + seed = same answer.'
-          minimum: 0
-        sigma:
-          type:
-          - number
-          - 'null'
-          format: float
-          description: 'Uncertainty only: noise standard deviation in unit pixel range (default 0.05, max 0.5).'
-        threshold:
-          type:
-          - number
-          - 'null'
-          format: float
-          description: Known-pixel fraction a patch needs to be visible, in (0, 1]; default 1.
-        thresholds:
-          type:
-          - object
-          - 'null'
-          description: Occupancy thresholds for grids (percent; ROS map_server trinary defaults).
-        variance_as_array:
-          type: boolean
-          description: 'Uncertainty only: also return the variance as a JSON array (it is always in `variance_f32`).'
-      additionalProperties: false
+        origin:
+          $ref: '#/components/schemas/Pose'
+        resolution:
+          type: number
+          format: double
+          description: Metres per cell.
+          exclusiveMinimum: 0
+        width:
+          type: integer
+          format: int32
+          minimum: 1
+    MapRequest:
+      allOf:
+      - type: object
+        description: The map and how to read it. Exactly one of `image`, `occupancy_grid`, `map_server`.
+        properties:
+          image:
+            type:
+            - string
+            - 'null'
+            format: map-image
+            description: Base64 PNG or PGM (a `data:` URL is fine). Fully transparent pixels are unknown.
+          map_server:
+            oneOf:
+            - $ref: '#/components/schemas/MapServerPayload'
+            - type: 'null'
+          mask:
+            oneOf:
+            - $ref: '#/components/schemas/MaskSpec'
+              description: 'Which patches the model sees; default `{"mode": "unknown_cells"}`.'
+            - type: 'null'
+          modality:
+            oneOf:
+            - $ref: '#/components/schemas/Modality'
+              description: 'How to read `image` (default occupancy: the 3-class colours).'
+            - type: 'null'
+          n:
+            type:
+            - integer
+            - 'null'
+            description: 'Uncertainty only: samples (default 8).'
+            maximum: 32
+            minimum: 2
+          occupancy_grid:
+            oneOf:
+            - $ref: '#/components/schemas/OccupancyGrid'
+              description: A `nav_msgs/OccupancyGrid` as JSON (-1 unknown, 0..100; grid row 0 at the bottom).
+            - type: 'null'
+          palette:
+            oneOf:
+            - type: array
+              items:
+                type: string
+                pattern: ^#?[0-9a-fA-F]{6}$
+              maxItems: 256
+              minItems: 1
+              uniqueItems: true
+            - type: 'null'
+          seed:
+            type:
+            - integer
+            - 'null'
+            format: int64
+            description: 'Uncertainty only: noise seed (default 0); same request + seed = same answer.'
+            maximum: 18446744073709551615
+            minimum: 0
+          sigma:
+            type:
+            - number
+            - 'null'
+            format: double
+            description: 'Uncertainty only: noise standard deviation in unit pixel range (default 0.05).'
+            maximum: 0.5
+            exclusiveMinimum: 0
+          threshold:
+            type:
+            - number
+            - 'null'
+            format: double
+            description: Known-pixel fraction a patch needs to be visible, in (0, 1]; default 1.
+            maximum: 1
+            exclusiveMinimum: 0
+          thresholds:
+            oneOf:
+            - $ref: '#/components/schemas/Thresholds'
+              description: Occupancy thresholds for grids (fractions; ROS map_server trinary defaults).
+            - type: 'null'
+          variance_as_array:
+            type: boolean
+            description: 'Uncertainty only: also return the variance as a JSON array (it is always in `variance_f32`).'
+        additionalProperties: false
+      - oneOf:
+        - type: object
+          required:
+          - image
+          properties:
+            image:
+              type: string
+        - type: object
+          required:
+          - occupancy_grid
+          properties:
+            occupancy_grid:
+              type: object
+        - type: object
+          required:
+          - map_server
+          properties:
+            map_server:
+              type: object
     MapServerPayload:
       type: object
       description: 'A map_server pair: the YAML text and the image file (PGM or PNG), base64.'
@@ -869,9 +1246,12 @@ components:
       properties:
         image:
           type: string
+          format: map-image
           description: Base64 of the PGM/PNG the YAML's `image` names.
         yaml:
           type: string
+          format: map-server-yaml
+      additionalProperties: false
     MaskReport:
       type: object
       description: 'What the service did with the map: the effective patch mask of each frame and the framing.'
@@ -883,14 +1263,111 @@ components:
         frames:
           type: array
           items:
-            type: object
+            $ref: '#/components/schemas/EffectiveMask'
         framing:
-          type: object
+          $ref: '#/components/schemas/Framing'
           description: How the map was placed into 224x224 frames (letterbox or tiles).
         known_pixels:
           type: integer
           description: Pixels the caller observed (pasted back bit-identically).
           minimum: 0
+    MaskSpec:
+      oneOf:
+      - type: object
+        description: These patches are visible (where their pixels are known); all others are hidden.
+        required:
+        - patches
+        - mode
+        properties:
+          mode:
+            type: string
+            enum:
+            - visible
+          patches:
+            type: array
+            items:
+              type: integer
+              maximum: 195
+              minimum: 0
+            uniqueItems: true
+      - type: object
+        description: These patches are hidden; all others are visible where known.
+        required:
+        - patches
+        - mode
+        properties:
+          mode:
+            type: string
+            enum:
+            - masked
+          patches:
+            type: array
+            items:
+              type: integer
+              maximum: 195
+              minimum: 0
+            uniqueItems: true
+      - type: object
+        description: 14 rows of 14 characters, '1'/'#' visible, '0'/'.' hidden, rows split by newline or '/'.
+        required:
+        - grid
+        - mode
+        properties:
+          grid:
+            type: string
+            pattern: ^([ \t\r]*[\n/])*[ \t\r]*[01#.]{14}[ \t\r]*(([\n/][ \t\r]*)+[01#.]{14}[ \t\r]*){13}([\n/][ \t\r]*)*$
+          mode:
+            type: string
+            enum:
+            - grid
+      - type: object
+        description: 'The paper''s field-of-view expansion: the outer 1..=3 rings of patches hidden.'
+        required:
+        - rings
+        - mode
+        properties:
+          mode:
+            type: string
+            enum:
+            - fov_rings
+          rings:
+            type: integer
+            maximum: 3
+            minimum: 1
+      - type: object
+        description: A PNG of the map's size, white (and opaque) = known, base64.
+        required:
+        - png
+        - mode
+        properties:
+          mode:
+            type: string
+            enum:
+            - pixel_mask
+          png:
+            type: string
+            format: map-image
+      - type: object
+        description: Predict exactly what the input does not know (unknown occupancy cells, transparent pixels).
+        required:
+        - mode
+        properties:
+          mode:
+            type: string
+            enum:
+            - unknown_cells
+      description: |-
+        A caller's mask request. JSON: `{"mode": "visible", "patches": [..]}`, `{"mode": "masked",
+        "patches": [..]}`, `{"mode": "grid", "grid": "1110.../..."}`, `{"mode": "fov_rings", "rings": 2}`,
+        `{"mode": "pixel_mask", "png": "<base64>"}`, `{"mode": "unknown_cells"}`. Query strings: see
+        [`MaskSpec::from_str`]. Patch-level variants address the 14x14 grid of one 224x224 frame.
+    Modality:
+      type: string
+      enum:
+      - rgb
+      - semantic
+      - binary
+      - occupancy
     ModelInfo:
       type: object
       description: Facts about the served model, for `/info` and the responses.
@@ -947,12 +1424,68 @@ components:
         coords:
           $ref: '#/components/schemas/Coords'
         costmap:
-          type:
-          - object
-          - 'null'
-          description: Inflation and cost shape (pixels); `unknown` inside it is ignored in favour of `unknown_policy`.
+          oneOf:
+          - type: object
+            properties:
+              cost_scaling:
+                type: number
+                maximum: 3.4028234663852886e38
+                minimum: 0
+              inflation_radius:
+                type: number
+                maximum: 32
+                minimum: 0
+              inflation_weight:
+                type: number
+                maximum: 1000
+                minimum: 0
+              inscribed_radius:
+                type: number
+                maximum: 32
+                minimum: 0
+              unknown:
+                oneOf:
+                - type: object
+                  required:
+                  - kind
+                  properties:
+                    kind:
+                      type: string
+                      enum:
+                      - free
+                      - lethal
+                      - predicted
+                - type: object
+                  required:
+                  - kind
+                  - threshold
+                  - penalty
+                  properties:
+                    kind:
+                      type: string
+                      enum:
+                      - predicted_with_penalty
+                    penalty:
+                      type: number
+                      maximum: 1000
+                      minimum: 0
+                    threshold:
+                      type: number
+                      maximum: 3.4028234663852886e38
+                      minimum: -3.4028234663852886e38
+          - type: 'null'
         goal:
-          $ref: '#/components/schemas/CellXY'
+          type: object
+          required:
+          - x
+          - y
+          properties:
+            x:
+              type: integer
+              minimum: 0
+            y:
+              type: integer
+              minimum: 0
         include_costmap:
           type: boolean
           description: Return the Nav2 costmap (0..252 free/inflated, 253 inscribed, 254 lethal, 255 unknown) as a grey PNG, base64.
@@ -960,34 +1493,76 @@ components:
           type: boolean
           description: Return the predicted map (class colours, PNG base64).
         map:
-          $ref: '#/components/schemas/MapRequest'
-          description: |-
-            The robot's current knowledge: unknown pixels (transparent, or unknown grid cells) are
-            what it has not observed.
+          allOf:
+          - $ref: '#/components/schemas/MapRequest'
+          - type: object
+            properties:
+              modality:
+                oneOf:
+                - type: string
+                  enum:
+                  - occupancy
+                  - binary
+                - type: 'null'
         max_step:
           type:
           - integer
           - 'null'
           description: Most moves in this step (default 16).
-          minimum: 0
+          minimum: 1
         prediction:
           type:
           - boolean
           - 'null'
           description: Use the model's prediction of unobserved cells (default true).
         robot:
-          $ref: '#/components/schemas/CellXY'
+          type: object
+          required:
+          - x
+          - y
+          properties:
+            x:
+              type: integer
+              minimum: 0
+            y:
+              type: integer
+              minimum: 0
         uncertainty:
           oneOf:
           - $ref: '#/components/schemas/UncertaintyOptions'
           - type: 'null'
         unknown_policy:
-          type:
-          - object
-          - 'null'
-          description: |-
-            How unobserved cells are costed; default `{"kind": "predicted"}` with prediction,
-            `{"kind": "free"}` without. `predicted_with_penalty` also computes the uncertainty.
+          oneOf:
+          - oneOf:
+            - type: object
+              required:
+              - kind
+              properties:
+                kind:
+                  type: string
+                  enum:
+                  - free
+                  - lethal
+                  - predicted
+            - type: object
+              required:
+              - kind
+              - threshold
+              - penalty
+              properties:
+                kind:
+                  type: string
+                  enum:
+                  - predicted_with_penalty
+                penalty:
+                  type: number
+                  maximum: 1000
+                  minimum: 0
+                threshold:
+                  type: number
+                  maximum: 3.4028234663852886e38
+                  minimum: -3.4028234663852886e38
+          - type: 'null'
       additionalProperties: false
     NavigateResponse:
       type: object
@@ -1009,11 +1584,24 @@ components:
           - 'null'
         limit:
           type: string
-          description: 'Why the waypoint is there: goal, max_step or frontier.'
+          enum:
+          - goal
+          - max_step
+          - frontier
         path:
           type: array
           items:
-            $ref: '#/components/schemas/CellXY'
+            type: object
+            required:
+            - x
+            - y
+            properties:
+              x:
+                type: integer
+                minimum: 0
+              y:
+                type: integer
+                minimum: 0
         path_cost:
           type: number
           format: double
@@ -1031,22 +1619,192 @@ components:
         timings_ms:
           $ref: '#/components/schemas/TimingsMs'
         unknown_policy:
-          type: object
+          oneOf:
+          - type: object
+            required:
+            - kind
+            properties:
+              kind:
+                type: string
+                enum:
+                - free
+                - lethal
+                - predicted
+          - type: object
+            required:
+            - kind
+            - threshold
+            - penalty
+            properties:
+              kind:
+                type: string
+                enum:
+                - predicted_with_penalty
+              penalty:
+                type: number
+                maximum: 1000
+                minimum: 0
+              threshold:
+                type: number
         waypoint:
-          $ref: '#/components/schemas/CellXY'
-          description: 'Where to move in this step: `path[..=waypoint_index]`.'
+          type: object
+          required:
+          - x
+          - y
+          properties:
+            x:
+              type: integer
+              minimum: 0
+            y:
+              type: integer
+              minimum: 0
         waypoint_index:
           type: integer
           minimum: 0
+    OccupancyAnswer:
+      oneOf:
+      - $ref: '#/components/schemas/OccupancyGrid'
+      - $ref: '#/components/schemas/GridAnswer'
+      description: 'The answer of `/v1/occupancy/predict`: a grid for a bare grid, else a [`GridAnswer`].'
+    OccupancyBody:
+      oneOf:
+      - $ref: '#/components/schemas/OccupancyGrid'
+      - $ref: '#/components/schemas/OccupancyRequest'
+      description: 'The body of `/v1/occupancy/predict`: a bare grid or a request object.'
+    OccupancyGrid:
+      type: object
+      description: '`nav_msgs/OccupancyGrid`: `data[gy * width + gx]`, grid row `gy = 0` at the bottom.'
+      required:
+      - info
+      - data
+      properties:
+        data:
+          type: array
+          items:
+            type: integer
+            maximum: 100
+            minimum: -1
+        header:
+          $ref: '#/components/schemas/GridHeader'
+        info:
+          $ref: '#/components/schemas/MapMetaData'
+    OccupancyRequest:
+      allOf:
+      - type: object
+        description: |-
+          `/v1/occupancy/predict` as a request object: a grid (or map_server pair) and how to read it.
+          Exactly one of `occupancy_grid`, `map_server`.
+        properties:
+          map_server:
+            oneOf:
+            - $ref: '#/components/schemas/MapServerPayload'
+            - type: 'null'
+          mask:
+            oneOf:
+            - $ref: '#/components/schemas/MaskSpec'
+            - type: 'null'
+          occupancy_grid:
+            oneOf:
+            - $ref: '#/components/schemas/OccupancyGrid'
+            - type: 'null'
+          threshold:
+            type:
+            - number
+            - 'null'
+            format: double
+            description: Known-pixel fraction a patch needs to be visible, in (0, 1]; default 1.
+            maximum: 1
+            exclusiveMinimum: 0
+          thresholds:
+            oneOf:
+            - $ref: '#/components/schemas/Thresholds'
+            - type: 'null'
+        additionalProperties: false
+      - oneOf:
+        - type: object
+          required:
+          - occupancy_grid
+          properties:
+            occupancy_grid:
+              type: object
+        - type: object
+          required:
+          - map_server
+          properties:
+            map_server:
+              type: object
+    Pose:
+      type: object
+      description: '`geometry_msgs/Pose` of cell (0,0)''s corner.'
+      required:
+      - position
+      properties:
+        orientation:
+          $ref: '#/components/schemas/Quaternion'
+        position:
+          $ref: '#/components/schemas/GridPoint'
+    ProbeStatus:
+      type: string
+      enum:
+      - ready
+      - alive
+    Quaternion:
+      type: object
+      properties:
+        w:
+          type: number
+          format: double
+        x:
+          type: number
+          format: double
+        y:
+          type: number
+          format: double
+        z:
+          type: number
+          format: double
     Status:
       type: object
       required:
       - status
       properties:
         status:
-          type: string
+          $ref: '#/components/schemas/ProbeStatus'
+    Thresholds:
+      type: object
+      description: |-
+        Thresholds on p = value / 100, map_server's trinary rule: occupied if p > `occupied`, free
+        if p < `free`, otherwise unknown. With the defaults (0.65, 0.196) that is 66..=100 occupied,
+        0..=19 free, 20..=65 unknown (so they are predicted, not trusted).
+      properties:
+        convention:
+          $ref: '#/components/schemas/Convention'
+        free:
+          type: number
+          format: double
+          maximum: 1
+          minimum: 0
+        occupied:
+          type: number
+          format: double
+          maximum: 1
+          minimum: 0
+    TileRect:
+      type: object
+      description: Top-left corner of a tile in map pixels (it may extend past the map on an axis of < 224).
+      required:
+      - x
+      - y
+      properties:
+        x:
+          type: integer
+          minimum: 0
+        y:
+          type: integer
+          minimum: 0
     TimingsMs:
       type: object
+      description: Where a request's time went, in milliseconds.
       required:
       - queue
       - inference
@@ -1065,18 +1823,22 @@ components:
           type:
           - integer
           - 'null'
-          minimum: 0
+          maximum: 32
+          minimum: 2
         seed:
           type:
           - integer
           - 'null'
           format: int64
+          maximum: 18446744073709551615
           minimum: 0
         sigma:
           type:
           - number
           - 'null'
-          format: float
+          format: double
+          maximum: 0.5
+          exclusiveMinimum: 0
       additionalProperties: false
     UncertaintyResponse:
       type: object

@@ -201,3 +201,20 @@ pub fn grid_answer(
         map_server: None,
     }))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn narrowing_keeps_valid_values_inside_their_range() {
+        assert_eq!(narrow(5e-324), f32::MIN_POSITIVE);
+        assert!(narrow(0.9999999999999999) < 1.0);
+        assert_eq!(narrow(1.0), 1.0);
+        assert_eq!(narrow(1e300), f32::MAX);
+        assert_eq!(narrow(-1e300), -f32::MAX);
+        assert_eq!(narrow(0.25), 0.25);
+        assert_eq!(narrow(0.0), 0.0);
+        assert!(narrow(-1e-300) <= 0.0);
+    }
+}

@@ -103,7 +103,7 @@ pub struct NavigateResponse {
     pub limit: WaypointLimit,
     pub reached: bool,
     pub prediction_used: bool,
-    #[schema(schema_with = unknown_policy_schema)]
+    #[schema(schema_with = answered_unknown_policy_schema)]
     pub unknown_policy: UnknownPolicy,
     pub prediction_png: Option<String>,
     pub costmap_png: Option<String>,
@@ -198,14 +198,25 @@ fn plan_map_schema() -> Schema {
 /// The planner's parameters are `f32`.
 const F32_MAX: f64 = f32::MAX as f64;
 
-/// The largest number in `v` beyond what an `f32` holds, if any.
+/// The planner parameters' numeric fields (other fields are ignored, as serde ignores them).
+const F32_FIELDS: &[&str] = &[
+    "threshold",
+    "penalty",
+    "inscribed_radius",
+    "inflation_radius",
+    "inflation_weight",
+    "cost_scaling",
+];
+
+/// The first number of a parameter object (or of its nested `unknown` policy) beyond what an
+/// `f32` holds, if any.
 fn beyond_f32(v: &serde_json::Value) -> Option<f64> {
-    match v {
-        serde_json::Value::Number(n) => n.as_f64().filter(|x| x.abs() > F32_MAX),
-        serde_json::Value::Array(a) => a.iter().find_map(beyond_f32),
-        serde_json::Value::Object(o) => o.values().find_map(beyond_f32),
-        _ => None,
-    }
+    let o = v.as_object()?;
+    F32_FIELDS
+        .iter()
+        .filter_map(|k| o.get(*k)?.as_f64())
+        .find(|x| x.abs() > F32_MAX)
+        .or_else(|| beyond_f32(o.get("unknown")?))
 }
 
 /// Reads planner parameters, whose numbers are `f32`, refusing numbers an `f32` cannot hold:
@@ -309,6 +320,16 @@ fn limit_schema() -> Schema {
 
 /// `{"kind": free | lethal | predicted}` or `{"kind": "predicted_with_penalty", threshold, penalty}`.
 fn unknown_policy_schema() -> Schema {
+    policy_schema(finite_f32())
+}
+
+/// As sent back: the threshold as the `f32` it is, whose shortest decimal may lie a rounding
+/// step past the request's bound.
+fn answered_unknown_policy_schema() -> Schema {
+    policy_schema(ObjectBuilder::new().schema_type(SchemaType::new(Type::Number)))
+}
+
+fn policy_schema(threshold: ObjectBuilder) -> Schema {
     let plain = ObjectBuilder::new()
         .schema_type(SchemaType::new(Type::Object))
         .property(
@@ -322,7 +343,7 @@ fn unknown_policy_schema() -> Schema {
             "kind",
             strings(&["predicted_with_penalty"]),
         )
-        .property("threshold", finite_f32())
+        .property("threshold", threshold)
         .property("penalty", number(0.0, MAX_COST_FACTOR as f64))
         .required("kind")
         .required("threshold")
@@ -348,4 +369,36 @@ fn costmap_schema() -> Schema {
         .property("cost_scaling", number(0.0, F32_MAX))
         .property("unknown", unknown_policy_schema());
     super::nullable(params)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn navigate(extra: serde_json::Value) -> Result<NavigateRequest, serde_json::Error> {
+        let mut body = json!({"map": {}, "robot": {"x": 1, "y": 2}, "goal": {"x": 3, "y": 4}});
+        body.as_object_mut()
+            .unwrap()
+            .extend(extra.as_object().unwrap().clone());
+        serde_json::from_value(body)
+    }
+
+    #[test]
+    fn planner_numbers_beyond_f32_are_refused_and_other_fields_ignored() {
+        let ok = navigate(json!({"costmap": {"cost_scaling": 3.0e38, "note": 1e300}})).unwrap();
+        assert_eq!(ok.costmap.unwrap().cost_scaling, 3.0e38);
+        assert!(navigate(json!({"costmap": {"cost_scaling": 3.5e38}})).is_err());
+        let nested = json!({"costmap": {"unknown": {"kind": "predicted_with_penalty", "threshold": -1e39, "penalty": 1.0}}});
+        assert!(navigate(nested).is_err());
+        let policy = json!({"unknown_policy": {"kind": "predicted_with_penalty", "threshold": 0.5, "penalty": 2.0, "x": 1e300}});
+        assert_eq!(
+            navigate(policy).unwrap().unknown_policy,
+            Some(UnknownPolicy::PredictedWithPenalty {
+                threshold: 0.5,
+                penalty: 2.0
+            })
+        );
+        assert_eq!(navigate(json!({})).unwrap().costmap, None);
+    }
 }
