@@ -10,7 +10,7 @@
 //! and must still be able to leave; a goal in unknown or predicted-occupied space can still be
 //! asked for). Every other cell on the path is passable.
 
-use super::cell::{route_len, Cell};
+use super::cell::{octile_len, route_len, Cell, DIAGONAL};
 use super::costmap::Costmap;
 use super::error::PlanError;
 use serde::{Deserialize, Serialize};
@@ -152,7 +152,7 @@ fn search(
         Some((gx, gy)) => {
             let dx = ((i % w) as f64 - gx).abs();
             let dy = ((i / w) as f64 - gy).abs();
-            dx.max(dy) + (std::f64::consts::SQRT_2 - 1.0) * dx.min(dy)
+            octile_len(dx, dy)
         }
         None => 0.0,
     };
@@ -209,7 +209,7 @@ fn search(
         let l = left && through[idx - 1];
         let d = down && through[idx + w];
         let u = up && through[idx - w];
-        let diag = std::f64::consts::SQRT_2;
+        let diag = DIAGONAL;
         if r && d {
             relax(idx + w + 1, diag);
         }

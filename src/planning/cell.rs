@@ -50,10 +50,10 @@ impl Cell {
 
     /// Length of the shortest 8-connected route on an empty grid: the A* heuristic.
     pub fn octile(self, other: Cell) -> f64 {
-        let dx = self.x.abs_diff(other.x) as f64;
-        let dy = self.y.abs_diff(other.y) as f64;
-        let (lo, hi) = if dx < dy { (dx, dy) } else { (dy, dx) };
-        hi + (std::f64::consts::SQRT_2 - 1.0) * lo
+        octile_len(
+            self.x.abs_diff(other.x) as f64,
+            self.y.abs_diff(other.y) as f64,
+        )
     }
 
     pub fn to_point(self) -> Point {
@@ -133,14 +133,23 @@ pub const MOVES: [(isize, isize); 8] = [
     (-1, -1),
 ];
 
-/// Length of one 8-connected move from `a` to `b`: 1 straight, sqrt 2 diagonal. Every distance a
-/// robot travels or a path measures is a sum of these.
+/// Length of a diagonal move; a straight one is 1.
+pub const DIAGONAL: f64 = std::f64::consts::SQRT_2;
+
+/// Length of one 8-connected move from `a` to `b`. Every distance a robot travels or a path
+/// measures is a sum of these.
 pub fn move_len(a: Cell, b: Cell) -> f64 {
     if a.x != b.x && a.y != b.y {
-        std::f64::consts::SQRT_2
+        DIAGONAL
     } else {
         1.0
     }
+}
+
+/// Length of the shortest 8-connected route `dx` across and `dy` along on an empty grid:
+/// diagonal moves while both remain, then straight ones.
+pub fn octile_len(dx: f64, dy: f64) -> f64 {
+    dx.max(dy) + (DIAGONAL - 1.0) * dx.min(dy)
 }
 
 /// Length in pixels of a route of 8-connected moves.
