@@ -1,6 +1,6 @@
 //! What the three studies share: where the maps come from and which of them a study uses
-//! ([`maps`]), seeds derived from run identities, connected free space ([`region`]), the known
-//! map as the API wants it ([`requests`]), resumable CSV output ([`results`]), progress bars and
+//! (`maps`), seeds derived from run identities, connected free space (`region`), the known
+//! map as the API wants it (`requests`), resumable CSV output (`results`), progress bars and
 //! Markdown tables.
 
 mod maps;

@@ -12,17 +12,18 @@
 //!   has observed (`MoveRule::ObservedOnly`), so it stops at its frontier.
 //!
 //! The loop is the library's `planning::sim::simulate_navigation` with an HTTP-backed planner
-//! ([`HttpNavigator`]). Both methods move with `planning::advance` against the **true** map: a move into (or diagonally past)
-//! a cell that is blocked in the truth stops the robot before it (a surprise), and it senses its
-//! 48x48 footprint at the end of every step. A step is at most `max_step` moves; the default 32
-//! is larger than the 24 px the robot sees ahead of itself, so the non-predictive robot is held
-//! by its frontier rather than by the step length, which is the situation the comparison is
-//! about. Runs end at the goal (success), when no path exists, or at the step cap.
+//! ([`HttpNavigator`]). Both methods move with `planning::advance` against the **true** map: a
+//! move into (or diagonally past) a cell that is blocked in the truth stops the robot before it
+//! (a surprise), and it senses its 48x48 footprint at the end of every step. A step is at most
+//! `max_step` moves; the default 32 is larger than the 24 px the robot sees ahead of itself, so
+//! the non-predictive robot is held by its frontier rather than by the step length, which is the
+//! situation the comparison is about. Runs end at the goal (success), when no path exists, or at
+//! the step cap.
 //!
 //! Pairs: on each map (among the maps whose free space is connected, the ones with the largest
-//! free region), seeded starts in that
-//! region and goals drawn among the cells whose geodesic distance from the start is at least
-//! 70 % of the farthest one's (and at least `min_distance`): far apart, reachable in the truth.
+//! free region), seeded starts in that region and goals drawn among the cells whose geodesic
+//! distance from the start is at least 70 % of the farthest one's (and at least
+//! `min_distance`): far apart, reachable in the truth.
 //! Both methods run on the same pairs.
 
 mod http;
