@@ -345,7 +345,13 @@ mod tests {
             inference: ms(7),
         };
         b += a;
-        assert_eq!(b, a + Timings { queue: ms(1), inference: ms(7) });
+        assert_eq!(
+            b,
+            a + Timings {
+                queue: ms(1),
+                inference: ms(7)
+            }
+        );
         assert_eq!((b.queue, b.inference), (ms(3), ms(12)));
     }
 

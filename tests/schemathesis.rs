@@ -152,7 +152,8 @@ async fn schemathesis_finds_no_failure_against_the_live_server() {
     };
     let counts = summary(&outcome.output);
     assert!(
-        outcome.code == Some(0) && counts.is_some_and(|(generated, failures)| generated > 0 && failures == 0),
+        outcome.code == Some(0)
+            && counts.is_some_and(|(generated, failures)| generated > 0 && failures == 0),
         "schemathesis exit {:?}, summary {counts:?}:\n{tail}",
         outcome.code
     );

@@ -39,7 +39,9 @@ pub enum MaskSpec {
     },
     /// 14 rows of 14 characters, '1'/'#' visible, '0'/'.' hidden, rows split by newline or '/'.
     Grid {
-        #[schema(pattern = r"^([ \t\r]*[\n/])*[ \t\r]*[01#.]{14}[ \t\r]*(([\n/][ \t\r]*)+[01#.]{14}[ \t\r]*){13}([\n/][ \t\r]*)*$")]
+        #[schema(
+            pattern = r"^([ \t\r]*[\n/])*[ \t\r]*[01#.]{14}[ \t\r]*(([\n/][ \t\r]*)+[01#.]{14}[ \t\r]*){13}([\n/][ \t\r]*)*$"
+        )]
         grid: String,
     },
     /// The paper's field-of-view expansion: the outer 1..=3 rings of patches hidden.

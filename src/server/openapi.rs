@@ -1,7 +1,9 @@
 //! The OpenAPI document, generated from the handlers' annotations and the wire types;
 //! `openapi.yaml` at the repository root is this document, kept current by a test.
 
-use utoipa::openapi::schema::{AllOfBuilder, ObjectBuilder, OneOfBuilder, Schema, SchemaType, Type};
+use utoipa::openapi::schema::{
+    AllOfBuilder, ObjectBuilder, OneOfBuilder, Schema, SchemaType, Type,
+};
 use utoipa::openapi::RefOr;
 use utoipa::OpenApi;
 
@@ -70,7 +72,10 @@ const ONE_SOURCE: &[(&str, &[(&str, Type)])] = &[
     ),
     (
         "OccupancyRequest",
-        &[("occupancy_grid", Type::Object), ("map_server", Type::Object)],
+        &[
+            ("occupancy_grid", Type::Object),
+            ("map_server", Type::Object),
+        ],
     ),
 ];
 
@@ -86,7 +91,10 @@ fn exactly_one_source(doc: &mut utoipa::openapi::OpenApi) {
         for (field, ty) in *sources {
             one_of = one_of.item(
                 ObjectBuilder::new()
-                    .property(*field, ObjectBuilder::new().schema_type(SchemaType::new(ty.clone())))
+                    .property(
+                        *field,
+                        ObjectBuilder::new().schema_type(SchemaType::new(ty.clone())),
+                    )
                     .required(*field),
             );
         }

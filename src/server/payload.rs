@@ -2,9 +2,9 @@
 //! answering in the caller's own terms (a grid for a grid, a map_server pair for a pair).
 
 use super::error::ApiError;
-use crate::inference::{self, UncertaintyParams};
 use super::wire::{GridAnswer, MapRequest, MapServerPayload};
 use crate::grid::ClassMap;
+use crate::inference::{self, UncertaintyParams};
 use crate::mapio::map_server::{load_map_server, write_map_server};
 use crate::mapio::modality::map_from_classes;
 use crate::mapio::occupancy::ToGridOptions;

@@ -1,12 +1,12 @@
 //! Probes and introspection: `/health` (ready), `/live`, `/info`, `/metrics`.
 
+use crate::server::error::{ApiError, ErrorBody};
+use crate::server::state::SharedState;
+use crate::server::wire::{Info, Limits, ProbeStatus, Status};
 use axum::extract::State;
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use crate::server::error::{ApiError, ErrorBody};
-use crate::server::state::SharedState;
-use crate::server::wire::{Info, Limits, ProbeStatus, Status};
 
 /// Readiness: 200 only after the warm-up forward and until shutdown begins.
 #[utoipa::path(get, path = "/health", tag = "probe",

@@ -11,12 +11,11 @@ pub mod probe;
 
 pub use error::{ErrorBody, ErrorKind};
 pub use map::{
-    GridAnswer, HexColour, MapRequest, MapServerPayload, MaskReport, OccupancyAnswer, OccupancyBody,
-    OccupancyRequest, TimingsMs,
+    GridAnswer, HexColour, MapRequest, MapServerPayload, MaskReport, OccupancyAnswer,
+    OccupancyBody, OccupancyRequest, TimingsMs,
 };
 pub use plan::{
-    Coords, ExploreRequest, ExploreResponse, NavigateRequest, NavigateResponse,
-    UncertaintyOptions,
+    Coords, ExploreRequest, ExploreResponse, NavigateRequest, NavigateResponse, UncertaintyOptions,
 };
 pub use predict::{
     InpaintOutput, InpaintQuery, InpaintResponse, MapQuery, UncertaintyOutput, UncertaintyQuery,
@@ -25,7 +24,9 @@ pub use predict::{
 pub use probe::{Info, Limits, ModelInfo, ProbeStatus, Status};
 
 /// `schema` or `null`: what serde reads into an `Option` whose schema is written by hand.
-pub(crate) fn nullable(schema: impl Into<utoipa::openapi::schema::Schema>) -> utoipa::openapi::schema::Schema {
+pub(crate) fn nullable(
+    schema: impl Into<utoipa::openapi::schema::Schema>,
+) -> utoipa::openapi::schema::Schema {
     use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, SchemaType, Type};
     OneOfBuilder::new()
         .item(schema.into())

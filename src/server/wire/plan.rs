@@ -236,7 +236,9 @@ where
             "{x} is beyond the range of the planner's 32-bit numbers (at most {F32_MAX:e})"
         )));
     }
-    serde_json::from_value(v).map(Some).map_err(D::Error::custom)
+    serde_json::from_value(v)
+        .map(Some)
+        .map_err(D::Error::custom)
 }
 
 fn number(min: f64, max: f64) -> ObjectBuilder {
@@ -332,17 +334,11 @@ fn answered_unknown_policy_schema() -> Schema {
 fn policy_schema(threshold: ObjectBuilder) -> Schema {
     let plain = ObjectBuilder::new()
         .schema_type(SchemaType::new(Type::Object))
-        .property(
-            "kind",
-            strings(&["free", "lethal", "predicted"]),
-        )
+        .property("kind", strings(&["free", "lethal", "predicted"]))
         .required("kind");
     let penalty = ObjectBuilder::new()
         .schema_type(SchemaType::new(Type::Object))
-        .property(
-            "kind",
-            strings(&["predicted_with_penalty"]),
-        )
+        .property("kind", strings(&["predicted_with_penalty"]))
         .property("threshold", threshold)
         .property("penalty", number(0.0, MAX_COST_FACTOR as f64))
         .required("kind")

@@ -14,7 +14,9 @@ impl utoipa::PartialSchema for ImageBytes {
         use utoipa::openapi::schema::{ObjectBuilder, SchemaFormat, SchemaType, Type};
         ObjectBuilder::new()
             .schema_type(SchemaType::new(Type::String))
-            .format(Some(SchemaFormat::Custom(super::map::IMAGE_BYTES_FORMAT.into())))
+            .format(Some(SchemaFormat::Custom(
+                super::map::IMAGE_BYTES_FORMAT.into(),
+            )))
             .into()
     }
 }
@@ -29,7 +31,9 @@ pub struct MapQuery {
     #[param(inline)]
     pub modality: Option<Modality>,
     /// A mask in query form: `fov_rings:2`, `visible:1,2,3`, `masked:0,13`, `grid:<14 rows split by />`, `unknown_cells`.
-    #[param(pattern = r"^(unknown_cells|unknown|(fov_rings|fov):[1-3]|(visible|masked):((1[0-8][0-9]|19[0-5]|[1-9]?[0-9])(,(1[0-8][0-9]|19[0-5]|[1-9]?[0-9]))*)?|grid:([01#.]{14}/){13}[01#.]{14})$")]
+    #[param(
+        pattern = r"^(unknown_cells|unknown|(fov_rings|fov):[1-3]|(visible|masked):((1[0-8][0-9]|19[0-5]|[1-9]?[0-9])(,(1[0-8][0-9]|19[0-5]|[1-9]?[0-9]))*)?|grid:([01#.]{14}/){13}[01#.]{14})$"
+    )]
     pub mask: Option<String>,
     /// Shortcut for `mask=fov_rings:N`, used when `mask` is absent.
     #[param(minimum = 1, maximum = 3)]
