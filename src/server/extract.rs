@@ -122,6 +122,20 @@ pub fn integral_numbers(v: &mut serde_json::Value) -> bool {
     }
 }
 
+/// Query parameters of type `T`, rejected as 422 with serde's message.
+pub struct ApiQuery<T>(pub T);
+
+impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for ApiQuery<T> {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, Self::Rejection> {
+        Query::<T>::from_request_parts(parts, state)
+            .await
+            .map(|Query(v)| ApiQuery(v))
+            .map_err(|e| ApiError::Validation(format!("invalid query string: {}", e.body_text())))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -148,19 +162,5 @@ mod tests {
         assert!(matches!(e, ApiError::Validation(_)), "{e:?}");
         let e = parse_json::<Counts>(b"{").unwrap_err();
         assert!(matches!(e, ApiError::Malformed(_)), "{e:?}");
-    }
-}
-
-/// Query parameters of type `T`, rejected as 422 with serde's message.
-pub struct ApiQuery<T>(pub T);
-
-impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for ApiQuery<T> {
-    type Rejection = ApiError;
-
-    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, Self::Rejection> {
-        Query::<T>::from_request_parts(parts, state)
-            .await
-            .map(|Query(v)| ApiQuery(v))
-            .map_err(|e| ApiError::Validation(format!("invalid query string: {}", e.body_text())))
     }
 }
