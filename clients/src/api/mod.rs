@@ -26,7 +26,10 @@ pub use retry::{parse_retry_after, with_retry, Attempt, Retried, RetryPolicy};
 
 pub use mapmae::mapio::framing::Framing;
 pub use mapmae::mapio::{EffectiveMask, MaskSpec, Modality, OccupancyGrid};
-pub use mapmae::server::wire::{ErrorBody, ErrorKind, MapServerPayload};
+pub use mapmae::server::wire::{
+    ErrorBody, ErrorKind, InpaintOutput, InpaintQuery, MapQuery, MapServerPayload,
+    UncertaintyOutput, UncertaintyQuery,
+};
 
 /// The JSON body of `/v1/inpaint` and `/v1/uncertainty`: the server's own request type.
 pub type MapRequestBody = mapmae::server::wire::MapRequest;
@@ -68,39 +71,39 @@ pub fn require_loopback(url: &Url) -> Result<(), ClientError> {
     }
 }
 
-/// Query parameters of a bare-image request (`content-type: image/png`), the curl path.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// The query of a bare-image request (`content-type: image/png`), the curl path: the server's
+/// own query types, so a renamed parameter breaks this crate at compile time.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct PngQuery {
-    pub modality: Option<String>,
-    /// Query form of a mask: `fov_rings:2`, `visible:1,2,3`, `unknown_cells`, ...
-    pub mask: Option<String>,
-    pub fov_rings: Option<usize>,
-    pub threshold: Option<f32>,
-    pub palette: Option<String>,
-    /// composite | prediction | labels (inpaint); heatmap | mean (uncertainty).
-    pub output: Option<String>,
-    pub n: Option<usize>,
-    pub sigma: Option<f32>,
-    pub seed: Option<u64>,
+    /// How to read the image (modality, mask, threshold, palette).
+    #[serde(flatten)]
+    pub map: MapQuery,
+    /// `/v1/inpaint`'s answer.
+    #[serde(flatten)]
+    pub inpaint: InpaintQuery,
+    /// `/v1/uncertainty`'s answer and noise.
+    #[serde(flatten)]
+    pub uncertainty: UncertaintyQuery,
 }
 
 impl PngQuery {
     fn apply(&self, url: &mut Url) {
-        let mut q = url.query_pairs_mut();
-        let mut put = |k: &str, v: Option<String>| {
-            if let Some(v) = v {
-                q.append_pair(k, &v);
-            }
+        let fields = match serde_json::to_value(self) {
+            Ok(serde_json::Value::Object(fields)) => fields,
+            _ => return,
         };
-        put("modality", self.modality.clone());
-        put("mask", self.mask.clone());
-        put("fov_rings", self.fov_rings.map(|v| v.to_string()));
-        put("threshold", self.threshold.map(|v| v.to_string()));
-        put("palette", self.palette.clone());
-        put("output", self.output.clone());
-        put("n", self.n.map(|v| v.to_string()));
-        put("sigma", self.sigma.map(|v| v.to_string()));
-        put("seed", self.seed.map(|v| v.to_string()));
+        let mut q = url.query_pairs_mut();
+        for (k, v) in fields {
+            match v {
+                serde_json::Value::Null => {}
+                serde_json::Value::String(s) => {
+                    q.append_pair(&k, &s);
+                }
+                other => {
+                    q.append_pair(&k, &other.to_string());
+                }
+            }
+        }
         drop(q);
         if url.query() == Some("") {
             url.set_query(None);
@@ -377,12 +380,25 @@ mod tests {
     fn png_query_builds_the_documented_parameters() {
         let mut url = Url::parse("http://127.0.0.1:1/v1/inpaint").unwrap();
         PngQuery {
-            fov_rings: Some(2),
-            output: Some("prediction".into()),
+            map: MapQuery {
+                fov_rings: Some(2),
+                ..MapQuery::default()
+            },
+            inpaint: InpaintQuery {
+                output: Some(InpaintOutput::Prediction),
+            },
             ..PngQuery::default()
         }
         .apply(&mut url);
-        assert_eq!(url.query(), Some("fov_rings=2&output=prediction"));
+        let mut pairs: Vec<(String, String)> = url.query_pairs().into_owned().collect();
+        pairs.sort();
+        assert_eq!(
+            pairs,
+            [
+                ("fov_rings".to_string(), "2".to_string()),
+                ("output".to_string(), "prediction".to_string())
+            ]
+        );
         let mut url = Url::parse("http://127.0.0.1:1/v1/inpaint").unwrap();
         PngQuery::default().apply(&mut url);
         assert_eq!(url.query(), None);

@@ -14,7 +14,7 @@ use mapmae::grid::ClassMap;
 use mapmae::mapio::encode::base64_encode;
 
 use crate::api::{
-    with_retry, ClientError, MapRequestBody, MapmaeClient, MaskSpec, PngQuery, Retried,
+    with_retry, ClientError, MapQuery, MapRequestBody, MapmaeClient, MaskSpec, PngQuery, Retried,
     ServerTiming,
 };
 
@@ -295,9 +295,12 @@ async fn step_call(
         }
         Call::Png => {
             let query = PngQuery {
-                fov_rings: match cfg.scenario {
-                    Scenario::Fov { rings } => Some(rings),
-                    Scenario::Explore => None,
+                map: MapQuery {
+                    fov_rings: match cfg.scenario {
+                        Scenario::Fov { rings } => Some(rings),
+                        Scenario::Explore => None,
+                    },
+                    ..MapQuery::default()
                 },
                 ..PngQuery::default()
             };
