@@ -73,34 +73,39 @@ pub fn require_loopback(url: &Url) -> Result<(), ClientError> {
 
 /// The query of a bare-image request (`content-type: image/png`), the curl path: the server's
 /// own query types, so a renamed parameter breaks this crate at compile time.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct PngQuery {
     /// How to read the image (modality, mask, threshold, palette).
-    #[serde(flatten)]
     pub map: MapQuery,
     /// `/v1/inpaint`'s answer.
-    #[serde(flatten)]
     pub inpaint: InpaintQuery,
     /// `/v1/uncertainty`'s answer and noise.
-    #[serde(flatten)]
     pub uncertainty: UncertaintyQuery,
 }
 
 impl PngQuery {
+    /// Appends every given parameter (the parts share the name `output`, so each part is
+    /// written on its own and only its given values count).
     fn apply(&self, url: &mut Url) {
-        let fields = match serde_json::to_value(self) {
-            Ok(serde_json::Value::Object(fields)) => fields,
-            _ => return,
-        };
+        let parts = [
+            serde_json::to_value(&self.map),
+            serde_json::to_value(&self.inpaint),
+            serde_json::to_value(&self.uncertainty),
+        ];
         let mut q = url.query_pairs_mut();
-        for (k, v) in fields {
-            match v {
-                serde_json::Value::Null => {}
-                serde_json::Value::String(s) => {
-                    q.append_pair(&k, &s);
-                }
-                other => {
-                    q.append_pair(&k, &other.to_string());
+        for part in parts {
+            let Ok(serde_json::Value::Object(fields)) = part else {
+                continue;
+            };
+            for (k, v) in fields {
+                match v {
+                    serde_json::Value::Null => {}
+                    serde_json::Value::String(s) => {
+                        q.append_pair(&k, &s);
+                    }
+                    other => {
+                        q.append_pair(&k, &other.to_string());
+                    }
                 }
             }
         }
