@@ -1,4 +1,4 @@
-//! Issue 5's acceptance check: on one validation map, a fixed start-goal pair and seed, the
+//! The product's navigation claim, end to end: on one validation map, a fixed start-goal pair and seed, the
 //! predictive navigator (shipped default model, unknown cells costed by the prediction) reaches
 //! the goal in fewer steps than the non-predictive one (unknown as free, moving only through
 //! observed cells), both driven over the HTTP API under the same step semantics.

@@ -1,7 +1,7 @@
 //! The inference engine: one loaded predictor shared by a pool of worker threads, a bounded
 //! queue with admission control, and natural dynamic batching.
 //!
-//! Why this shape (see `notes/serving-anchors.md`): a full queue must answer *at once* (the
+//! Why this shape: a full queue must answer *at once* (the
 //! caller gets 429 and a `Retry-After`), never block and never panic; a request whose caller
 //! went away (timeout, disconnect) must leave the queue instead of costing a forward; and on a
 //! CPU one forward already uses every core, so throughput comes from batching what accumulated

@@ -38,8 +38,8 @@ pub fn expansion(rings: usize) -> f64 {
     g / (g - 2.0 * rings as f64)
 }
 
-/// Paper numbers per ring (1, 2, 3) as (SSIM, PSNR dB, mIoU), from the public project pages
-/// (robotics-anchors §1.2): indoor semantic maps and outdoor binary maps.
+/// Paper numbers per ring (1, 2, 3) as (SSIM, PSNR dB, mIoU), as the paper reports them for
+/// indoor semantic maps and outdoor binary maps; context for our table, not a target.
 pub const PAPER_INDOOR_SEMANTIC: [(f64, f64, f64); 3] = [
     (0.94, 23.06, 0.86),
     (0.84, 17.33, 0.55),
