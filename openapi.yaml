@@ -684,7 +684,6 @@ components:
       - no_path
       - unauthorized
       - not_found
-      - method_not_allowed
       - overloaded
       - not_ready
       - timeout
