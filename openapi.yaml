@@ -1697,26 +1697,32 @@ components:
           map_server:
             oneOf:
             - $ref: '#/components/schemas/MapServerPayload'
+              description: The files map_server reads, for maps saved to disk rather than published.
             - type: 'null'
           mask:
             oneOf:
             - $ref: '#/components/schemas/MaskSpec'
+              description: 'Which patches the model sees; default: every patch without unknown cells.'
             - type: 'null'
           occupancy_grid:
             oneOf:
             - $ref: '#/components/schemas/OccupancyGrid'
+              description: The grid as a robot stack publishes it; its header, resolution and origin come back as sent.
             - type: 'null'
           threshold:
             type:
             - number
             - 'null'
             format: double
-            description: Known-pixel fraction a patch needs to be visible, in (0, 1]; default 1.
+            description: |-
+              Share of a patch's cells that must be observed for the model to see it, in (0, 1];
+              default 1, so a partly observed patch is predicted whole.
             maximum: 1
             exclusiveMinimum: 0
           thresholds:
             oneOf:
             - $ref: '#/components/schemas/Thresholds'
+              description: Cell values that read as occupied and free (default map_server's trinary thresholds).
             - type: 'null'
         additionalProperties: false
       - oneOf:
@@ -1822,6 +1828,9 @@ components:
           type:
           - integer
           - 'null'
+          description: |-
+            Noise-perturbed forwards whose variance the step reads (default 8); more samples steady
+            the variance at a linear cost in CPU.
           maximum: 32
           minimum: 2
         seed:
@@ -1829,6 +1838,7 @@ components:
           - integer
           - 'null'
           format: int64
+          description: Noise seed (default 0), so a replayed step plans the same.
           maximum: 18446744073709551615
           minimum: 0
         sigma:
@@ -1836,6 +1846,9 @@ components:
           - number
           - 'null'
           format: double
+          description: |-
+            Input noise in unit pixel range (default 0.05): large enough to move the prediction
+            where it is fragile, small enough not to change what is observed.
           maximum: 0.5
           exclusiveMinimum: 0
       additionalProperties: false

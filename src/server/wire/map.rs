@@ -106,16 +106,21 @@ impl From<&str> for HexColour {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct OccupancyRequest {
+    /// The grid as a robot stack publishes it; its header, resolution and origin come back as sent.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub occupancy_grid: Option<OccupancyGrid>,
+    /// The files map_server reads, for maps saved to disk rather than published.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub map_server: Option<MapServerPayload>,
+    /// Which patches the model sees; default: every patch without unknown cells.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mask: Option<MaskSpec>,
-    /// Known-pixel fraction a patch needs to be visible, in (0, 1]; default 1.
+    /// Share of a patch's cells that must be observed for the model to see it, in (0, 1];
+    /// default 1, so a partly observed patch is predicted whole.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
     pub threshold: Option<f64>,
+    /// Cell values that read as occupied and free (default map_server's trinary thresholds).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub thresholds: Option<Thresholds>,
 }

@@ -30,12 +30,17 @@ pub enum Coords {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct UncertaintyOptions {
+    /// Noise-perturbed forwards whose variance the step reads (default 8); more samples steady
+    /// the variance at a linear cost in CPU.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 2, maximum = 32)]
     pub n: Option<usize>,
+    /// Input noise in unit pixel range (default 0.05): large enough to move the prediction
+    /// where it is fragile, small enough not to change what is observed.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 0.5)]
     pub sigma: Option<f64>,
+    /// Noise seed (default 0), so a replayed step plans the same.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(maximum = 18446744073709551615u64)]
     pub seed: Option<u64>,
