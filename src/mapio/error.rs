@@ -166,16 +166,13 @@ pub enum MapIoError {
 
     #[error("value {index} of the {what} is not a finite number: send finite values")]
     NonFiniteValue { what: &'static str, index: usize },
-
-    #[error("cannot read {path}: {detail}")]
-    Io { path: String, detail: String },
 }
 
 impl MapIoError {
     /// Whether the caller's input caused this error (4xx) rather than the service itself (5xx).
-    /// Only encoding our own outputs and reading server-side files are the service's fault.
+    /// Only encoding our own outputs is the service's fault.
     pub fn is_caller_error(&self) -> bool {
-        !matches!(self, MapIoError::Encode { .. } | MapIoError::Io { .. })
+        !matches!(self, MapIoError::Encode { .. })
     }
 }
 

@@ -5,8 +5,6 @@
 //! OccupancyGrid upload of the same map give the same classes, the same known mask and the same
 //! georeferencing, because from there on they share one code path.
 
-use std::path::Path;
-
 use image::DynamicImage;
 use serde::{Deserialize, Deserializer, Serialize};
 
@@ -155,27 +153,6 @@ pub fn load_map_server(
 ) -> Result<MapServerMap> {
     let yaml = MapServerYaml::parse(yaml_text)?;
     let img = decode_image(image_bytes, limits)?;
-    image_to_grid(&yaml, &img)
-}
-
-/// Reads a `.yaml` file and the image it names (relative to the YAML's folder), for clients
-/// and evaluation code that work on map folders.
-pub fn load_map_server_files(yaml_path: &Path, limits: &DecodeLimits) -> Result<MapServerMap> {
-    let read = |p: &Path| {
-        std::fs::read(p).map_err(|e| MapIoError::Io {
-            path: p.display().to_string(),
-            detail: e.to_string(),
-        })
-    };
-    let text = String::from_utf8(read(yaml_path)?).map_err(|_| MapIoError::Yaml {
-        detail: "file is not UTF-8".into(),
-    })?;
-    let yaml = MapServerYaml::parse(&text)?;
-    let img_path = yaml_path
-        .parent()
-        .unwrap_or_else(|| Path::new("."))
-        .join(&yaml.image);
-    let img = decode_image(&read(&img_path)?, limits)?;
     image_to_grid(&yaml, &img)
 }
 
@@ -504,19 +481,5 @@ mod tests {
             ),
             Err(MapIoError::UnknownFormat { .. })
         ));
-    }
-
-    #[test]
-    fn loading_from_files_resolves_the_image_next_to_the_yaml() {
-        let dir = std::env::temp_dir().join(format!("mapio-ms-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(dir.join("yujin_inno_room.pgm"), YUJIN_PGM).unwrap();
-        std::fs::write(dir.join("room.yaml"), YUJIN_YAML).unwrap();
-        let m = load_map_server_files(&dir.join("room.yaml"), &DecodeLimits::default());
-        let missing = load_map_server_files(&dir.join("nope.yaml"), &DecodeLimits::default());
-        std::fs::remove_dir_all(&dir).unwrap();
-        let direct = load_map_server(YUJIN_YAML, YUJIN_PGM, &DecodeLimits::default()).unwrap();
-        assert_eq!(m.unwrap().grid, direct.grid);
-        assert!(matches!(missing, Err(MapIoError::Io { .. })));
     }
 }

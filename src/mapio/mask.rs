@@ -151,17 +151,6 @@ impl MaskSpec {
         }
     }
 
-    /// Whether the spec names patches of one 224x224 frame (and so cannot address a tiled map).
-    pub fn is_patch_level(&self) -> bool {
-        matches!(
-            self,
-            MaskSpec::Visible { .. }
-                | MaskSpec::Masked { .. }
-                | MaskSpec::Grid { .. }
-                | MaskSpec::FovRings { .. }
-        )
-    }
-
     /// Checks everything that can be checked without the map (the pixel mask's PNG is decoded,
     /// and its size checked, by [`MaskSpec::pixel_known`]).
     pub fn validate(&self) -> Result<()> {
@@ -552,7 +541,6 @@ mod tests {
         let spec = MaskSpec::PixelMask {
             png: base64_encode(&encode_png_gray(&g).unwrap()),
         };
-        assert!(!spec.is_patch_level());
         assert_eq!(
             spec.pixel_known(3, 1, &DecodeLimits::default()).unwrap(),
             Some(vec![true, false, true])

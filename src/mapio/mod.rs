@@ -50,14 +50,6 @@ impl MapInput {
         Ok(MapInput { rgb, known })
     }
 
-    pub fn fully_known(rgb: RgbImage) -> MapInput {
-        let n = rgb.width() as usize * rgb.height() as usize;
-        MapInput {
-            rgb,
-            known: vec![true; n],
-        }
-    }
-
     pub fn width(&self) -> usize {
         self.rgb.width() as usize
     }
@@ -157,6 +149,11 @@ mod tests {
     use crate::mapio::occupancy::{Thresholds, ToGridOptions};
     use image::Rgb;
 
+    fn fully_known(rgb: RgbImage) -> MapInput {
+        let n = rgb.width() as usize * rgb.height() as usize;
+        MapInput::new(rgb, vec![true; n]).unwrap()
+    }
+
     #[test]
     fn occupancy_grid_end_to_end_keeps_observed_cells_and_georeferencing() {
         // 300x120 grid (tiled in x), unknown right third, asymmetric walls.
@@ -222,7 +219,7 @@ mod tests {
         for (x, y, p) in rgb.enumerate_pixels_mut() {
             *p = Rgb([x as u8, y as u8, 9]);
         }
-        let map = MapInput::fully_known(rgb.clone());
+        let map = fully_known(rgb.clone());
         let p = prepare(
             &map,
             &MaskSpec::FovRings { rings: 2 },
@@ -250,7 +247,7 @@ mod tests {
     #[test]
     fn pixel_mask_and_patch_masks_on_tiled_maps() {
         use crate::mapio::encode::{base64_encode, encode_png_gray};
-        let map = MapInput::fully_known(RgbImage::new(300, 100));
+        let map = fully_known(RgbImage::new(300, 100));
         let err = prepare(
             &map,
             &MaskSpec::Visible { patches: vec![0] },

@@ -216,21 +216,6 @@ pub enum Convention {
     Binary,
 }
 
-impl Convention {
-    /// The `occupied_value` form of the option: 1 means the 0/1 convention, 100 the 0..100 one.
-    pub fn from_occupied_value(value: i64) -> Result<Convention> {
-        match value {
-            1 => Ok(Convention::Binary),
-            100 => Ok(Convention::Percent),
-            _ => Err(MapIoError::OutOfRange {
-                field: "occupied_value",
-                value: value as f64,
-                expected: "1 (0/1 grids) or 100 (0..100 grids)",
-            }),
-        }
-    }
-}
-
 /// Thresholds on p = value / 100, map_server's trinary rule: occupied if p > `occupied`, free
 /// if p < `free`, otherwise unknown. With the defaults (0.65, 0.196) that is 66..=100 occupied,
 /// 0..=19 free, 20..=65 unknown (so they are predicted, not trusted).
@@ -454,39 +439,6 @@ pub fn data_from_base64(text: &str) -> Result<Vec<i8>> {
         .into_iter()
         .map(|b| b as i8)
         .collect())
-}
-
-/// The inverse of [`data_from_base64`].
-pub fn data_to_base64(data: &[i8]) -> String {
-    let bytes: Vec<u8> = data.iter().map(|&v| v as u8).collect();
-    super::encode::base64_encode(&bytes)
-}
-
-/// A per-pixel scalar (e.g. predictive variance) as a grid of 0..=100 on the caller's
-/// georeferencing, min-max normalised (a constant map becomes all 0), so RViz can show it.
-pub fn values_to_grid(input: &OccupancyGrid, values: &[f32]) -> Result<OccupancyGrid> {
-    let (w, h) = (input.width(), input.height());
-    if values.len() != w * h {
-        return Err(MapIoError::LengthMismatch {
-            what: "value map",
-            expected: w * h,
-            got: values.len(),
-        });
-    }
-    let (lo, hi) = super::encode::finite_range(values, "value map")?;
-    let mut out = input.clone();
-    out.data = vec![0; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let t = if hi > lo {
-                (values[y * w + x] - lo) / (hi - lo)
-            } else {
-                0.0
-            };
-            out.data[input.cell_index(x, y)] = (t * 100.0).round().clamp(0.0, 100.0) as i8;
-        }
-    }
-    Ok(out)
 }
 
 #[cfg(test)]

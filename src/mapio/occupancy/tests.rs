@@ -238,25 +238,9 @@ fn mismatched_prediction_sizes_are_errors() {
 }
 
 #[test]
-fn values_grid_is_normalised_and_flipped() {
-    let g = grid(2, 2, vec![0; 4]);
-    // Image row 0 = [0, 1], row 1 = [2, 4].
-    let out = values_to_grid(&g, &[0.0, 1.0, 2.0, 4.0]).unwrap();
-    assert_eq!(out.data, vec![50, 100, 0, 25]);
-    assert_eq!(values_to_grid(&g, &[3.0; 4]).unwrap().data, vec![0; 4]);
-    assert!(values_to_grid(&g, &[0.0, f32::NAN, 0.0, 0.0]).is_err());
-    assert_eq!(
-        Convention::from_occupied_value(1).unwrap(),
-        Convention::Binary
-    );
-    assert_eq!(
-        Convention::from_occupied_value(100).unwrap(),
-        Convention::Percent
-    );
-    assert!(Convention::from_occupied_value(255).is_err());
-    let d = vec![-1i8, 0, 100, 37];
-    assert_eq!(data_from_base64(&data_to_base64(&d)).unwrap(), d);
+fn byte_data_and_yaw() {
     // 0xff is -1: the byte form rosbridge sends.
+    assert_eq!(data_from_base64("/wBkJQ==").unwrap(), vec![-1, 0, 100, 37]);
     assert_eq!(data_from_base64("/wBk").unwrap(), vec![-1, 0, 100]);
     let q = Quaternion::from_yaw(1.2);
     assert!((q.yaw() - 1.2).abs() < 1e-12);

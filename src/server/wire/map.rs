@@ -9,13 +9,11 @@ use crate::mapio::framing::Framing;
 use crate::mapio::occupancy::Thresholds;
 use crate::mapio::{EffectiveMask, MaskSpec, Modality, OccupancyGrid};
 
-/// The OpenAPI format of a base64 map image: JSON Schema cannot say "decodes to a PNG", so the
-/// format names it (a schema-driven generator needs a strategy for it).
-pub const IMAGE_FORMAT: &str = "map-image";
-/// The OpenAPI format of a map image sent as raw bytes.
+/// The OpenAPI format of a map image sent as raw bytes. JSON Schema cannot say "decodes to a
+/// PNG", so custom formats name what a field holds (`map-image` for base64 images,
+/// `map-server-yaml` for map_server YAML texts) and a schema-driven generator supplies a
+/// strategy for each.
 pub const IMAGE_BYTES_FORMAT: &str = "map-image-bytes";
-/// The OpenAPI format of a map_server YAML text.
-pub const YAML_FORMAT: &str = "map-server-yaml";
 
 /// A map_server pair: the YAML text and the image file (PGM or PNG), base64.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
