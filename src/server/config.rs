@@ -1,6 +1,7 @@
 //! Server settings. Every flag has an environment mirror (`MAPMAE_<NAME>`), so a container or
 //! a Kubernetes manifest configures the service without a command line.
 
+use axum::http::{HeaderValue, Uri};
 use clap::Parser;
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -49,6 +50,23 @@ pub struct ServerConfig {
     /// `x-api-key`); health, metrics and docs stay open.
     #[arg(long, env = "MAPMAE_API_KEY", hide_env_values = true)]
     pub api_key: Option<String>,
+    /// Most time, in milliseconds, a client may take to send a request's line and headers;
+    /// past it the connection is closed, so a client that trickles headers cannot hold a
+    /// connection open.
+    #[arg(long, env = "MAPMAE_HEADER_READ_TIMEOUT_MS", default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub header_read_timeout_ms: u64,
+    /// Most time, in milliseconds, a client may take to send a request's body once its headers
+    /// are in; past it the request gets 408, so a trickled body cannot hold a connection open.
+    #[arg(long, env = "MAPMAE_BODY_READ_TIMEOUT_MS", default_value_t = 30_000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub body_read_timeout_ms: u64,
+    /// Largest request line plus headers, in bytes; more gets 431 and the connection closes.
+    #[arg(long, env = "MAPMAE_MAX_HEADER_BYTES", default_value_t = 64 * 1024, value_parser = clap::value_parser!(u64).range(8192..=16 * 1024 * 1024))]
+    pub max_header_bytes: u64,
+    /// Browser origin (`scheme://host[:port]`) allowed to call the API cross-origin; repeat the
+    /// flag or give a comma list. None by default: no CORS headers are sent, so browsers keep
+    /// other sites' pages from reading the answers.
+    #[arg(long = "cors-origin", env = "MAPMAE_CORS_ORIGIN", value_delimiter = ',', value_parser = parse_origin)]
+    pub cors_origins: Vec<HeaderValue>,
     /// Log as JSON lines instead of text.
     #[arg(long, env = "MAPMAE_JSON_LOGS", default_value_t = false)]
     pub json_logs: bool,
@@ -83,5 +101,74 @@ impl ServerConfig {
         } else {
             weights.join(super::PLACEHOLDER_MODEL)
         }
+    }
+}
+
+/// An origin as browsers send it: a scheme and a host, nothing after. A path or a trailing slash
+/// would never match the `Origin` header, so it is refused here rather than silently ignored.
+fn parse_origin(s: &str) -> Result<HeaderValue, String> {
+    let s = s.trim();
+    let uri: Uri = s
+        .parse()
+        .map_err(|e| format!("`{s}` is not an origin like https://app.example.com: {e}"))?;
+    let scheme_ok = matches!(uri.scheme_str(), Some("http" | "https"));
+    if !scheme_ok
+        || uri.authority().is_none()
+        || uri.query().is_some()
+        || s.ends_with('/')
+        || uri.path() != "/"
+    {
+        return Err(format!(
+            "`{s}` is not an origin: give scheme://host[:port] with no path, e.g. https://app.example.com"
+        ));
+    }
+    HeaderValue::from_str(s).map_err(|e| format!("`{s}`: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cors_origins_parse_from_repeats_and_comma_lists_and_bad_ones_are_refused() {
+        let c = ServerConfig::parse_from([
+            "mapmae-server",
+            "--cors-origin",
+            "https://a.example.com,http://localhost:3000",
+            "--cors-origin",
+            "https://b.example.com",
+        ]);
+        let got: Vec<&str> = c.cors_origins.iter().map(|v| v.to_str().unwrap()).collect();
+        assert_eq!(
+            got,
+            [
+                "https://a.example.com",
+                "http://localhost:3000",
+                "https://b.example.com"
+            ]
+        );
+        for bad in [
+            "a.example.com",
+            "https://a.example.com/",
+            "https://a.example.com/app",
+            "ftp://a.example.com",
+            "*",
+        ] {
+            let r = ServerConfig::try_parse_from(["mapmae-server", "--cors-origin", bad]);
+            assert!(r.is_err(), "{bad} accepted");
+        }
+        assert!(ServerConfig::parse_from(["mapmae-server"])
+            .cors_origins
+            .is_empty());
+    }
+
+    #[test]
+    fn slow_client_timeouts_refuse_zero() {
+        for flag in ["--header-read-timeout-ms", "--body-read-timeout-ms"] {
+            assert!(ServerConfig::try_parse_from(["mapmae-server", flag, "0"]).is_err());
+        }
+        assert!(
+            ServerConfig::try_parse_from(["mapmae-server", "--max-header-bytes", "100"]).is_err()
+        );
     }
 }

@@ -34,6 +34,8 @@ pub enum ApiError {
     Unavailable(String),
     #[error("the request did not finish within {0} ms")]
     Timeout(u64),
+    #[error("the request body did not arrive within {0} ms")]
+    BodyTimeout(u64),
     #[error("internal error")]
     Internal(String),
 }
@@ -50,6 +52,7 @@ impl ApiError {
             ApiError::Overloaded { .. } => StatusCode::TOO_MANY_REQUESTS,
             ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Timeout(_) => StatusCode::GATEWAY_TIMEOUT,
+            ApiError::BodyTimeout(_) => StatusCode::REQUEST_TIMEOUT,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -65,7 +68,7 @@ impl ApiError {
             ApiError::NotFound(_) => ErrorKind::NotFound,
             ApiError::Overloaded { .. } => ErrorKind::Overloaded,
             ApiError::Unavailable(_) => ErrorKind::NotReady,
-            ApiError::Timeout(_) => ErrorKind::Timeout,
+            ApiError::Timeout(_) | ApiError::BodyTimeout(_) => ErrorKind::Timeout,
             ApiError::Internal(_) => ErrorKind::Internal,
         }
     }

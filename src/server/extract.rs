@@ -8,8 +8,10 @@ use axum::http::header::CONTENT_TYPE;
 use axum::http::request::Parts;
 use axum::http::StatusCode;
 use serde::de::DeserializeOwned;
+use std::time::Duration;
 
 use super::error::ApiError;
+use super::state::SharedState;
 
 /// The raw body with its media type, for endpoints that take JSON or a bare image.
 pub struct Body {
@@ -25,10 +27,12 @@ pub enum MediaType {
     Other,
 }
 
-impl<S: Send + Sync> FromRequest<S> for Body {
+/// The body is read under the server's body read timeout: a client that trickles its body
+/// would otherwise hold its connection and task for as long as it likes.
+impl FromRequest<SharedState> for Body {
     type Rejection = ApiError;
 
-    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+    async fn from_request(req: Request, state: &SharedState) -> Result<Self, Self::Rejection> {
         let ct = req
             .headers()
             .get(CONTENT_TYPE)
@@ -45,7 +49,12 @@ impl<S: Send + Sync> FromRequest<S> for Body {
             "image/x-portable-graymap" | "image/x-portable-anymap" => MediaType::Pgm,
             _ => MediaType::Other,
         };
-        let bytes = Bytes::from_request(req, state).await.map_err(|r| {
+        let limit_ms = state.config.body_read_timeout_ms;
+        let read = Bytes::from_request(req, state);
+        let read = tokio::time::timeout(Duration::from_millis(limit_ms), read)
+            .await
+            .map_err(|_| ApiError::BodyTimeout(limit_ms))?;
+        let bytes = read.map_err(|r| {
             if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
                 ApiError::TooLarge(
                     "request body exceeds the payload limit (see /info `limits.payload_limit`)"

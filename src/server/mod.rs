@@ -12,17 +12,25 @@ pub mod state;
 pub mod wire;
 
 use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::http::{header, HeaderName, HeaderValue, Method};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::Router;
+use hyper_util::rt::{TokioIo, TokioTimer};
+use hyper_util::server::graceful::GracefulShutdown;
+use hyper_util::service::TowerToHyperService;
 use sha2::{Digest, Sha256};
 use std::path::Path;
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
+use subtle::ConstantTimeEq;
 use tokio::sync::Semaphore;
 use tower_http::catch_panic::CatchPanicLayer;
-use tower_http::trace::TraceLayer;
+use tower_http::cors::{AllowOrigin, CorsLayer};
+use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
+use tower_http::trace::{DefaultOnResponse, TraceLayer};
+use tracing::Level;
 use utoipa_swagger_ui::SwaggerUi;
 
 pub use config::ServerConfig;
@@ -33,6 +41,10 @@ use crate::engine::{Engine, EngineConfig};
 use crate::mapio::DecodeLimits;
 use crate::model::Mae;
 use crate::predictor::{Baseline, BaselineKind, MaePredictor, MapPredictor};
+
+/// The header that carries a request's id: kept when the caller sends one, generated (a UUID)
+/// otherwise, returned on every answer and recorded on every log line of the request.
+pub const REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
 
 /// Directory name of the embedded default model under `weights/`.
 pub const DEFAULT_MODEL: &str = "mapmae-small";
@@ -207,6 +219,18 @@ pub fn build_state(
     })
 }
 
+/// Whether `candidate` is the configured key. Both are hashed first, so the comparison always
+/// covers 32 bytes whatever the lengths, and `ct_eq` never stops at the first differing byte:
+/// the answer's timing says nothing about how much of a guess was right, nor the key's length.
+fn key_matches(key: &str, candidate: Option<&str>) -> bool {
+    let Some(candidate) = candidate else {
+        return false;
+    };
+    let want = Sha256::digest(key.as_bytes());
+    let got = Sha256::digest(candidate.as_bytes());
+    want.as_slice().ct_eq(got.as_slice()).into()
+}
+
 async fn require_key(State(st): State<SharedState>, req: Request, next: Next) -> Response {
     if let Some(key) = &st.config.api_key {
         let h = req.headers();
@@ -215,7 +239,9 @@ async fn require_key(State(st): State<SharedState>, req: Request, next: Next) ->
             .and_then(|v| v.to_str().ok())
             .and_then(|v| v.strip_prefix("Bearer "));
         let plain = h.get("x-api-key").and_then(|v| v.to_str().ok());
-        if bearer != Some(key.as_str()) && plain != Some(key.as_str()) {
+        // Both are checked (no short-circuit), so which header carried the key does not show.
+        let ok = key_matches(key, bearer) | key_matches(key, plain);
+        if !ok {
             return ApiError::Unauthorized.into_response();
         }
     }
@@ -244,15 +270,64 @@ pub fn router(state: SharedState) -> Router {
         .route("/live", get(routes::probe::live))
         .route("/info", get(routes::probe::info))
         .route("/metrics", get(routes::probe::metrics));
-    Router::new()
+    let app = Router::new()
         .merge(api)
         .merge(open)
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::document()))
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(state.config.payload_limit))
-        .layer(CatchPanicLayer::custom(panic_response))
-        .layer(TraceLayer::new_for_http())
+        .layer(CatchPanicLayer::custom(panic_response));
+    let app = match cors(&state.config.cors_origins) {
+        Some(layer) => app.layer(layer),
+        None => app,
+    };
+    app.layer(PropagateRequestIdLayer::x_request_id())
+        .layer(
+            TraceLayer::new_for_http()
+                .make_span_with(request_span)
+                .on_response(DefaultOnResponse::new().level(Level::INFO)),
+        )
+        .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
         .with_state(state)
+}
+
+/// The span every log line of a request is recorded in: method, path and request id only. No
+/// headers (they carry the API key) and no query beyond the path's own (bodies and keys never
+/// reach the log).
+fn request_span(req: &Request) -> tracing::Span {
+    let id = req
+        .headers()
+        .get(REQUEST_ID)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("-");
+    tracing::info_span!(
+        "request",
+        request_id = %id,
+        method = %req.method(),
+        path = %req.uri().path(),
+    )
+}
+
+/// No configured origin, no CORS headers at all: browsers then refuse to hand other sites'
+/// pages the answers. Configured origins get exactly what a browser client needs, nothing
+/// broader (no wildcard, no credentials).
+fn cors(origins: &[HeaderValue]) -> Option<CorsLayer> {
+    if origins.is_empty() {
+        return None;
+    }
+    Some(
+        CorsLayer::new()
+            .allow_origin(AllowOrigin::list(origins.iter().cloned()))
+            .allow_methods([Method::GET, Method::POST])
+            .allow_headers([
+                header::CONTENT_TYPE,
+                header::AUTHORIZATION,
+                HeaderName::from_static("x-api-key"),
+                REQUEST_ID,
+            ])
+            .expose_headers([REQUEST_ID, header::RETRY_AFTER])
+            .max_age(Duration::from_secs(600)),
+    )
 }
 
 /// Resolves on SIGTERM or Ctrl-C.
@@ -308,20 +383,52 @@ pub async fn serve(
     tracing::info!(%bound, "listening");
     on_bound(bound);
     let engine = state.engine.clone();
+    let http = http1_builder(&state.config);
     let app = router(state);
-    let drain_engine = engine.clone();
-    let result = axum::serve(listener, app)
-        .with_graceful_shutdown(async move {
-            shutdown.await;
-            tracing::info!("shutting down: no new connections, finishing requests in flight");
-            drain_engine.mark_draining();
-        })
-        .await;
+    let graceful = GracefulShutdown::new();
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok((stream, _)) => {
+                    let service = TowerToHyperService::new(app.clone());
+                    let conn = http.serve_connection(TokioIo::new(stream), service);
+                    let conn = graceful.watch(conn);
+                    tokio::spawn(async move {
+                        // A client that stalls past the header timeout, sends oversized
+                        // headers or hangs up ends here: its connection, nothing else.
+                        if let Err(e) = conn.await {
+                            tracing::debug!(error = %e, "connection closed with an error");
+                        }
+                    });
+                }
+                // Out of file descriptors and the like: wait instead of spinning; the
+                // connections already open keep being served.
+                Err(e) => {
+                    tracing::warn!(error = %e, "accept failed");
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+            },
+            _ = &mut shutdown => break,
+        }
+    }
+    drop(listener);
+    tracing::info!("shutting down: no new connections, finishing requests in flight");
+    engine.mark_draining();
+    graceful.shutdown().await;
     let _ = tokio::task::spawn_blocking(move || engine.join()).await;
-    result.map_err(|source| StartError::Bind {
-        addr: addr.to_string(),
-        source,
-    })
+    Ok(())
+}
+
+/// HTTP/1 with the slow-client limits: the request line and headers must arrive within the
+/// header read timeout and fit the header size limit, or the connection is closed (431 for
+/// oversized headers).
+fn http1_builder(config: &ServerConfig) -> hyper::server::conn::http1::Builder {
+    let mut b = hyper::server::conn::http1::Builder::new();
+    b.timer(TokioTimer::new())
+        .header_read_timeout(Duration::from_millis(config.header_read_timeout_ms))
+        .max_buf_size(usize::try_from(config.max_header_bytes).unwrap_or(usize::MAX));
+    b
 }
 
 /// A server running on a background task, for tests and for applications that embed the
