@@ -79,16 +79,21 @@ fn sha256_file(path: &Path) -> String {
     }
 }
 
-/// Reads the licence line a model card (`README.md` beside the weights) declares, if any.
+/// Reads the licence a model card (`README.md` beside the weights) declares on a line of its
+/// own, if any. Cards are written for people, so the line may be Markdown (`Licence: **MIT**`,
+/// `**License:** MIT.`) or a Hub front-matter key (`license: mit`); either spelling and any
+/// case of the key count, and the emphasis and closing full stop are not part of the answer.
 fn card_licence(dir: &Path) -> Option<String> {
     let text = std::fs::read_to_string(dir.join("README.md")).ok()?;
-    text.lines()
-        .find_map(|l| {
-            l.trim()
-                .strip_prefix("licence:")
-                .or_else(|| l.trim().strip_prefix("license:"))
-        })
-        .map(|s| s.trim().to_string())
+    let unmarked = |s: &str| s.replace(['*', '`'], "").trim().to_string();
+    text.lines().find_map(|line| {
+        let (key, value) = line.split_once(':')?;
+        let key = unmarked(key)
+            .trim_start_matches(['-', '#', ' '])
+            .to_ascii_lowercase();
+        let value = unmarked(value).trim_end_matches('.').trim().to_string();
+        (matches!(key.as_str(), "licence" | "license") && !value.is_empty()).then_some(value)
+    })
 }
 
 /// Loads the predictor a `--model` value names.
