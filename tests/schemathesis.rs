@@ -17,49 +17,17 @@ const MAX_EXAMPLES: &str = "30";
 /// Longest the run may take before the test fails (it takes well under a minute).
 const RUN_LIMIT: Duration = Duration::from_secs(240);
 
-fn venv_dir() -> PathBuf {
-    if let Some(dir) = std::env::var_os("MAPMAE_SCHEMATHESIS_VENV") {
-        return PathBuf::from(dir);
-    }
-    let home = std::env::var_os("HOME").map_or_else(std::env::temp_dir, PathBuf::from);
-    home.join(".cache/mapmae")
-        .join(format!("schemathesis-{PIN}-venv"))
-}
-
-fn run(cmd: &mut Command, what: &str) -> String {
-    let out = cmd
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run {what}: {e} (python3 with venv and pip is needed)"));
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "{what} failed:\n{text}");
-    text
-}
+mod common;
 
 /// The schemathesis executable, installed on first use.
 fn schemathesis() -> PathBuf {
-    let venv = venv_dir();
-    let bin = venv.join("bin/schemathesis");
-    let installed = Command::new(&bin)
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).contains(PIN));
-    if !installed {
-        run(
-            Command::new("python3").args(["-m", "venv"]).arg(&venv),
-            "python3 -m venv",
-        );
-        run(
-            Command::new(venv.join("bin/pip"))
-                .args(["install", "--quiet", "--disable-pip-version-check"])
-                .arg(format!("schemathesis=={PIN}")),
-            "pip install schemathesis",
-        );
+    common::venv::Tool {
+        package: "schemathesis",
+        version: PIN,
+        executable: "schemathesis",
+        venv_override: "MAPMAE_SCHEMATHESIS_VENV",
     }
-    bin
+    .install()
 }
 
 struct Outcome {

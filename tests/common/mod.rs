@@ -2,6 +2,8 @@
 //! router around it, and small maps.
 #![allow(dead_code)]
 
+pub mod venv;
+
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
 use axum::Router;

@@ -1,0 +1,14 @@
+# Voluntary disruptions (node drains, upgrades) keep at least two replicas serving.
+apiVersion: policy/v1
+kind: PodDisruptionBudget
+metadata:
+  name: mapmae
+  labels:
+    app.kubernetes.io/name: mapmae
+    app.kubernetes.io/component: server
+spec:
+  minAvailable: 2
+  selector:
+    matchLabels:
+      app.kubernetes.io/name: mapmae
+      app.kubernetes.io/component: server
