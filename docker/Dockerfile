@@ -1,7 +1,7 @@
 # CPU image of the map-prediction service. Pure-Rust build (candle's default CPU backend, no
 # MKL), so it needs nothing beyond the Rust toolchain and crates.io.
-#   docker build -f docker/Dockerfile -t mapmae .
-#   docker run --rm -p 8080:8080 mapmae
+#   docker build -f docker/Dockerfile -t mapmae:0.1.0 .
+#   docker run --rm -p 127.0.0.1:8080:8080 mapmae:0.1.0
 #   curl --data-binary @map.png -H 'content-type: image/png' 'http://127.0.0.1:8080/v1/inpaint?fov_rings=2' -o out.png
 FROM rust:1.95-bookworm AS build
 WORKDIR /src

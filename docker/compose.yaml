@@ -17,7 +17,7 @@ services:
         limits:
           cpus: "2"
           # Peak resident memory measured under the default admission limits (1000 closed-loop
-          # uncertainty agents) was 1.22 GiB; typical inpainting load stays near 270 MiB.
+          # uncertainty agents) was 1.19 GiB; closed-loop inpainting load stays near 270 MiB.
           memory: 1536M
     environment:
       MAPMAE_HOST: 0.0.0.0

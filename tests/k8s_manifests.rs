@@ -340,7 +340,8 @@ fn resources_are_requested_and_limited() {
             "{what}: {request} / {limit}"
         );
     }
-    // The default model's resident memory under load is about 270 MiB; less would be killed.
+    // The default model is resident at about 270 MiB under load; a smaller request would let
+    // the scheduler pack pods onto memory they then use anyway.
     assert!(quantity(&r["requests"]["memory"]) >= 256.0 * 1024.0 * 1024.0);
 }
 

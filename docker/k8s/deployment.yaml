@@ -65,7 +65,7 @@ spec:
                   optional: true
           resources:
             # Measured with the default model on 2 cores: about 270 MiB resident under
-            # closed-loop inpainting load; 1.22 GiB at worst, 1000 uncertainty agents against
+            # closed-loop inpainting load; 1.19 GiB at worst, 1000 uncertainty agents against
             # the default admission limits. The request is the typical case with headroom, the
             # limit the worst case with 25 % to spare. CPU: a forward uses every core it gets,
             # so request and limit are equal and the autoscaler's utilisation is meaningful.
