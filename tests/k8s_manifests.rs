@@ -540,7 +540,26 @@ fn compose_runs_three_checked_replicas_behind_a_loopback_balancer() {
         "HAProxy does not balance over the three replicas"
     );
 
-    // The engine's own reading, where it is installed.
+    // The engines' own readings, where they are installed.
+    let haproxy = Command::new("haproxy").arg("-v").output();
+    if haproxy.is_ok_and(|o| o.status.success()) {
+        let out = Command::new("haproxy")
+            .arg("-c")
+            .arg("-f")
+            .arg(docker_dir().join("haproxy.cfg"))
+            .output()
+            .expect("haproxy -c");
+        assert!(
+            out.status.success(),
+            "haproxy -c: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    } else {
+        eprintln!(
+            "note: haproxy is not installed here, so haproxy.cfg was not checked by `haproxy -c`"
+        );
+    }
     let compose = Command::new("docker").args(["compose", "version"]).output();
     if compose.is_ok_and(|o| o.status.success()) {
         let out = Command::new("docker")
