@@ -3,19 +3,23 @@
 
 use clap::Parser;
 use mapmae::server::{serve, shutdown_signal, ServerConfig};
+use std::io::IsTerminal;
 use tracing_subscriber::EnvFilter;
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
     let config = ServerConfig::parse();
     let filter = EnvFilter::try_from_env("MAPMAE_LOG").unwrap_or_else(|_| EnvFilter::new("info"));
+    // Logs go to stderr, so stdout carries only the bound address for whoever started us; no
+    // colour codes unless a person is watching.
+    let logs = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal());
     if config.json_logs {
-        tracing_subscriber::fmt()
-            .with_env_filter(filter)
-            .json()
-            .init();
+        logs.json().init();
     } else {
-        tracing_subscriber::fmt().with_env_filter(filter).init();
+        logs.init();
     }
     tracing::info!(
         host = %config.host, port = config.port, model = ?config.model, workers = config.workers,

@@ -253,6 +253,27 @@ async fn require_key(State(st): State<SharedState>, req: Request, next: Next) ->
     next.run(req).await
 }
 
+/// hyper's read buffer bounds headers only roughly (one read may overshoot it and still parse),
+/// so the exact `--max-header-bytes` is enforced here on what was parsed, as HTTP/1 wire bytes.
+async fn limit_headers(State(st): State<SharedState>, req: Request, next: Next) -> Response {
+    let line = req.method().as_str().len()
+        + req.uri().path_and_query().map_or(1, |p| p.as_str().len())
+        + " HTTP/1.1\r\n ".len();
+    let fields: usize = req
+        .headers()
+        .iter()
+        .map(|(name, value)| name.as_str().len() + value.len() + ": \r\n".len())
+        .sum();
+    let limit = st.config.max_header_bytes;
+    if (line + fields) as u64 > limit {
+        return ApiError::HeadersTooLarge(format!(
+            "request line and headers exceed {limit} bytes (--max-header-bytes)"
+        ))
+        .into_response();
+    }
+    next.run(req).await
+}
+
 async fn not_found() -> ApiError {
     ApiError::NotFound("no such endpoint; see /docs".into())
 }
@@ -286,7 +307,8 @@ pub fn router(state: SharedState) -> Router {
         Some(layer) => app.layer(layer),
         None => app,
     };
-    app.layer(PropagateRequestIdLayer::x_request_id())
+    app.layer(middleware::from_fn_with_state(state.clone(), limit_headers))
+        .layer(PropagateRequestIdLayer::x_request_id())
         .layer(
             TraceLayer::new_for_http()
                 .make_span_with(request_span)
@@ -490,5 +512,28 @@ pub async fn spawn(config: ServerConfig) -> Result<Spawned, StartError> {
             Ok(Ok(())) => Err(StartError::Config("server exited before binding".into())),
             Err(e) => Err(StartError::Config(format!("server task failed: {e}"))),
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::key_matches;
+
+    #[test]
+    fn only_the_exact_key_matches_whatever_the_length() {
+        let key = "0123456789abcdef";
+        assert!(key_matches(key, Some(key)));
+        for wrong in [
+            "0123456789abcdeg",
+            "1123456789abcdef",
+            "0123456789abcde",
+            "0123456789abcdef0",
+            "",
+            "x",
+            &"0123456789abcdef".repeat(64),
+        ] {
+            assert!(!key_matches(key, Some(wrong)), "{wrong} matched");
+        }
+        assert!(!key_matches(key, None));
     }
 }

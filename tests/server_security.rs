@@ -1,0 +1,513 @@
+//! Security basics and hostile clients: the API key, request ids in answers and logs, CORS off
+//! unless configured, and (over real sockets on 127.0.0.1) clients that trickle headers or
+//! bodies, or send oversized headers.
+
+mod common;
+
+use axum::http::{Request, StatusCode};
+use common::*;
+use mapmae::server::ServerConfig;
+use std::time::{Duration, Instant};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpStream;
+
+const KEY: &str = "k3y-that-must-never-be-logged";
+
+fn keyed_config() -> ServerConfig {
+    let mut cfg = config();
+    cfg.api_key = Some(KEY.into());
+    cfg
+}
+
+fn inpaint_with(header: Option<(&str, String)>) -> Request<axum::body::Body> {
+    let mut req = Request::post("/v1/inpaint").header("content-type", "image/png");
+    if let Some((name, value)) = header {
+        req = req.header(name, value);
+    }
+    req.body(axum::body::Body::from(png(&floor_map().to_rgb())))
+        .unwrap()
+}
+
+#[tokio::test]
+async fn the_right_key_is_accepted_and_wrong_or_missing_keys_are_refused() {
+    let (app, _) = app_with(keyed_config()).await;
+    for (name, value) in [
+        ("authorization", format!("Bearer {KEY}")),
+        ("x-api-key", KEY.to_string()),
+    ] {
+        let (s, _, b) = send(&app, inpaint_with(Some((name, value)))).await;
+        assert_eq!(s, StatusCode::OK, "{name}: {}", String::from_utf8_lossy(&b));
+    }
+    // Same length with the last byte changed, a prefix, an extension, empty, other scheme.
+    let mut same_len = KEY.as_bytes().to_vec();
+    *same_len.last_mut().unwrap() ^= 1;
+    let same_len = String::from_utf8(same_len).unwrap();
+    let wrong = [
+        ("x-api-key", same_len.clone()),
+        ("authorization", format!("Bearer {same_len}")),
+        ("x-api-key", KEY[..KEY.len() - 1].to_string()),
+        ("x-api-key", format!("{KEY}x")),
+        ("x-api-key", String::new()),
+        ("authorization", format!("Basic {KEY}")),
+        ("authorization", KEY.to_string()),
+    ];
+    for (name, value) in wrong {
+        let (s, _, b) = send(&app, inpaint_with(Some((name, value.clone())))).await;
+        assert_eq!(s, StatusCode::UNAUTHORIZED, "{name}: {value} accepted");
+        assert_eq!(error_type(&b), "unauthorized");
+    }
+    let (s, _, b) = send(&app, inpaint_with(None)).await;
+    assert_eq!(s, StatusCode::UNAUTHORIZED);
+    assert_eq!(error_type(&b), "unauthorized");
+}
+
+#[tokio::test]
+async fn every_answer_carries_a_request_id_and_a_sent_one_is_echoed() {
+    let (app, _) = app_with(keyed_config()).await;
+    let map = png(&floor_map().to_rgb());
+    let ok = Request::post("/v1/inpaint")
+        .header("content-type", "image/png")
+        .header("x-api-key", KEY)
+        .body(axum::body::Body::from(map))
+        .unwrap();
+    let answers = [
+        ("success", ok, StatusCode::OK),
+        ("error", inpaint_with(None), StatusCode::UNAUTHORIZED),
+        ("404", get("/no/such/endpoint"), StatusCode::NOT_FOUND),
+        ("probe", get("/health"), StatusCode::OK),
+    ];
+    let mut seen = std::collections::HashSet::new();
+    for (what, req, want) in answers {
+        let (s, h, _) = send(&app, req).await;
+        assert_eq!(s, want, "{what}");
+        let id = h
+            .get("x-request-id")
+            .unwrap_or_else(|| panic!("{what}: no x-request-id"))
+            .to_str()
+            .unwrap()
+            .to_string();
+        assert_eq!(id.len(), 36, "{what}: {id} is not a UUID");
+        assert!(seen.insert(id), "{what}: request id reused");
+    }
+    let sent = Request::get("/no/such/endpoint")
+        .header("x-request-id", "robot-7-call-42")
+        .body(axum::body::Body::empty())
+        .unwrap();
+    let (s, h, _) = send(&app, sent).await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
+    assert_eq!(h.get("x-request-id").unwrap(), "robot-7-call-42");
+}
+
+/// The server binary as operators run it, logging to a file the test reads back; killed on drop.
+struct Binary {
+    child: std::process::Child,
+    url: String,
+    log: std::path::PathBuf,
+    _dir: tempfile::TempDir,
+}
+
+impl Binary {
+    fn start(args: &[&str]) -> Binary {
+        use std::io::BufRead;
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("stderr.log");
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_mapmae-server"))
+            .args(["--port", "0", "--model"])
+            .arg(tiny_model_dir())
+            .args(args)
+            .env("MAPMAE_LOG", "debug")
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .expect("the server binary starts");
+        let mut line = String::new();
+        std::io::BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let url = line
+            .trim()
+            .rsplit(' ')
+            .next()
+            .filter(|u| u.starts_with("http://127.0.0.1:"))
+            .unwrap_or_else(|| {
+                let _ = child.kill();
+                panic!(
+                    "no listening line: {line:?}; stderr: {}",
+                    std::fs::read_to_string(&log).unwrap_or_default()
+                )
+            })
+            .to_string();
+        Binary {
+            child,
+            url,
+            log,
+            _dir: dir,
+        }
+    }
+
+    fn logs(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap()
+    }
+}
+
+impl Drop for Binary {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn logs_carry_the_request_id_and_never_the_key_or_the_body() {
+    let server = tokio::task::spawn_blocking(|| Binary::start(&["--api-key", KEY]))
+        .await
+        .unwrap();
+    let body_marker = "BODY-MARKER-0xC0FFEE";
+    let c = reqwest::Client::new();
+    let inpaint = || c.post(format!("{}/v1/inpaint", server.url));
+    let requests = [
+        (
+            "id-accepted-1",
+            inpaint()
+                .header("content-type", "image/png")
+                .header("authorization", format!("Bearer {KEY}"))
+                .body(png(&floor_map().to_rgb())),
+            200,
+        ),
+        (
+            "id-bad-json-2",
+            inpaint()
+                .header("content-type", "application/json")
+                .header("x-api-key", KEY)
+                .body(format!("{{\"image\": \"{body_marker}\"")),
+            400,
+        ),
+        (
+            "id-wrong-key-3",
+            inpaint()
+                .header("content-type", "application/json")
+                .header("x-api-key", format!("{KEY}-wrong"))
+                .body(body_marker),
+            401,
+        ),
+    ];
+    for (id, req, want) in requests {
+        let r = req.header("x-request-id", id).send().await.unwrap();
+        assert_eq!(r.status().as_u16(), want, "{id}");
+        assert_eq!(r.headers().get("x-request-id").unwrap(), id);
+    }
+    // The response line is written as the body is handed over; give it a moment.
+    let mut text = String::new();
+    for _ in 0..50 {
+        text = server.logs();
+        if text.contains("id-wrong-key-3") && text.matches("finished processing").count() >= 3 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    for id in ["id-accepted-1", "id-bad-json-2", "id-wrong-key-3"] {
+        let lines: Vec<&str> = text.lines().filter(|l| l.contains(id)).collect();
+        assert!(
+            lines.iter().any(|l| l.contains("status=")),
+            "no response line for {id} in:\n{text}"
+        );
+    }
+    assert!(!text.contains(KEY), "the API key was logged:\n{text}");
+    assert!(!text.contains(body_marker), "a body was logged:\n{text}");
+    assert!(
+        !text.to_ascii_lowercase().contains("authorization"),
+        "headers were logged:\n{text}"
+    );
+}
+
+fn preflight(origin: &str) -> Request<axum::body::Body> {
+    Request::options("/v1/inpaint")
+        .header("origin", origin)
+        .header("access-control-request-method", "POST")
+        .header("access-control-request-headers", "content-type,x-api-key")
+        .body(axum::body::Body::empty())
+        .unwrap()
+}
+
+#[tokio::test]
+async fn cors_is_off_by_default_and_only_configured_origins_are_allowed() {
+    let app = app().await;
+    let (_, h, _) = send(&app, preflight("https://app.example.com")).await;
+    let cors: Vec<_> = h
+        .keys()
+        .filter(|k| k.as_str().starts_with("access-control-"))
+        .collect();
+    assert!(
+        cors.is_empty(),
+        "CORS headers without configuration: {cors:?}"
+    );
+
+    let mut cfg = config();
+    cfg.cors_origins = vec!["https://app.example.com".parse().unwrap()];
+    let (app, _) = app_with(cfg).await;
+    let (s, h, _) = send(&app, preflight("https://app.example.com")).await;
+    assert!(s.is_success(), "{s}");
+    assert_eq!(
+        h.get("access-control-allow-origin").unwrap(),
+        "https://app.example.com"
+    );
+    let methods = h
+        .get("access-control-allow-methods")
+        .unwrap()
+        .to_str()
+        .unwrap();
+    assert!(methods.contains("POST"), "{methods}");
+    let allowed = h
+        .get("access-control-allow-headers")
+        .unwrap()
+        .to_str()
+        .unwrap();
+    assert!(allowed.contains("x-api-key"), "{allowed}");
+    assert!(h.get("access-control-allow-credentials").is_none());
+
+    let (_, h, _) = send(&app, preflight("https://evil.example.com")).await;
+    assert!(
+        h.get("access-control-allow-origin").is_none(),
+        "another origin was allowed: {h:?}"
+    );
+    // An actual request from the allowed origin can read the request id.
+    let req = Request::get("/health")
+        .header("origin", "https://app.example.com")
+        .body(axum::body::Body::empty())
+        .unwrap();
+    let (_, h, _) = send(&app, req).await;
+    let exposed = h
+        .get("access-control-expose-headers")
+        .unwrap()
+        .to_str()
+        .unwrap();
+    assert!(exposed.contains("x-request-id"), "{exposed}");
+}
+
+async fn start(mut cfg: ServerConfig) -> mapmae::server::Spawned {
+    cfg.port = 0;
+    tokio::time::timeout(Duration::from_secs(60), mapmae::server::spawn(cfg))
+        .await
+        .expect("bound in time")
+        .expect("server starts")
+}
+
+/// Reads until the server closes the connection (or resets it); what it sent before.
+async fn read_until_closed(stream: &mut TcpStream, within: Duration) -> Vec<u8> {
+    let mut got = Vec::new();
+    let read = tokio::time::timeout(within, async {
+        let mut buf = [0u8; 4096];
+        loop {
+            match stream.read(&mut buf).await {
+                Ok(0) | Err(_) => break,
+                Ok(n) => got.extend_from_slice(&buf[..n]),
+            }
+        }
+    })
+    .await;
+    assert!(read.is_ok(), "the server kept the connection open");
+    got
+}
+
+async fn health_ok(base: &str) {
+    let r = reqwest::Client::new()
+        .get(format!("{base}/health"))
+        .timeout(Duration::from_secs(5))
+        .send()
+        .await
+        .expect("a normal client is answered");
+    assert_eq!(r.status(), 200);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_stalls_in_its_headers_is_cut_off_while_others_are_served() {
+    let mut cfg = config();
+    cfg.header_read_timeout_ms = 300;
+    let server = start(cfg).await;
+    let base = server.url();
+    // One sends half a request line, one sends headers without the blank line, one nothing.
+    let partials: [&[u8]; 3] = [
+        b"GET /health HT",
+        b"GET /health HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: 1\r\n",
+        b"",
+    ];
+    let mut slow = Vec::new();
+    for p in partials {
+        let mut s = TcpStream::connect(server.addr).await.unwrap();
+        s.write_all(p).await.unwrap();
+        slow.push(s);
+    }
+    let t0 = Instant::now();
+    // Meanwhile a normal client on its own connection is answered at once.
+    health_ok(&base).await;
+    assert!(
+        t0.elapsed() < Duration::from_millis(250),
+        "{:?}",
+        t0.elapsed()
+    );
+    for (i, s) in slow.iter_mut().enumerate() {
+        let got = read_until_closed(s, Duration::from_secs(5)).await;
+        let text = String::from_utf8_lossy(&got);
+        // hyper either closes silently or answers 408 before closing; never a 200.
+        assert!(
+            got.is_empty() || text.starts_with("HTTP/1.1 408"),
+            "slow client {i} got: {text}"
+        );
+    }
+    let waited = t0.elapsed();
+    assert!(
+        waited >= Duration::from_millis(200) && waited < Duration::from_secs(3),
+        "cut off after {waited:?}, not after the 300 ms header timeout"
+    );
+    health_ok(&base).await;
+    tokio::time::timeout(Duration::from_secs(10), server.stop())
+        .await
+        .expect("shuts down")
+        .unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_trickled_body_gets_408_after_the_body_timeout() {
+    let mut cfg = config();
+    cfg.body_read_timeout_ms = 300;
+    let server = start(cfg).await;
+    let mut s = TcpStream::connect(server.addr).await.unwrap();
+    s.write_all(
+        b"POST /v1/inpaint HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\n\
+          Content-Length: 100000\r\n\r\n",
+    )
+    .await
+    .unwrap();
+    let t0 = Instant::now();
+    let (mut rd, mut wr) = s.into_split();
+    // One byte every 50 ms: each byte well within any per-read timeout, the whole far past
+    // the body deadline.
+    let trickle = tokio::spawn(async move {
+        for _ in 0..200 {
+            if wr.write_all(b"x").await.is_err() {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    });
+    let mut got = Vec::new();
+    let mut buf = [0u8; 4096];
+    let read = tokio::time::timeout(Duration::from_secs(5), async {
+        loop {
+            match rd.read(&mut buf).await {
+                Ok(0) | Err(_) => break,
+                Ok(n) => {
+                    got.extend_from_slice(&buf[..n]);
+                    if got.windows(4).any(|w| w == b"\r\n\r\n") && got.ends_with(b"}") {
+                        break;
+                    }
+                }
+            }
+        }
+    })
+    .await;
+    let waited = t0.elapsed();
+    trickle.abort();
+    assert!(read.is_ok(), "no answer to a trickled body within 5 s");
+    let text = String::from_utf8_lossy(&got);
+    assert!(text.starts_with("HTTP/1.1 408"), "{text}");
+    assert!(text.to_ascii_lowercase().contains("x-request-id"), "{text}");
+    let body = &text[text.find("\r\n\r\n").unwrap() + 4..];
+    assert_eq!(error_type(body.as_bytes()), "timeout");
+    assert!(
+        waited >= Duration::from_millis(250) && waited < Duration::from_secs(3),
+        "answered after {waited:?}, not after the 300 ms body timeout"
+    );
+    health_ok(&server.url()).await;
+    tokio::time::timeout(Duration::from_secs(10), server.stop())
+        .await
+        .expect("shuts down")
+        .unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn oversized_headers_get_431_or_a_closed_connection_and_the_server_keeps_serving() {
+    let server = start(config()).await;
+    let request = |header_bytes: usize| {
+        format!(
+            "GET /health HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Big: {}\r\nConnection: close\r\n\r\n",
+            "a".repeat(header_bytes)
+        )
+    };
+    // 4 KiB of headers is ordinary and answered.
+    let mut s = TcpStream::connect(server.addr).await.unwrap();
+    s.write_all(request(4096).as_bytes()).await.unwrap();
+    let got = read_until_closed(&mut s, Duration::from_secs(5)).await;
+    assert!(
+        got.starts_with(b"HTTP/1.1 200"),
+        "{}",
+        String::from_utf8_lossy(&got)
+    );
+    // 100 KiB is past the 64 KiB default limit. Writing may fail once the server hangs up.
+    let mut s = TcpStream::connect(server.addr).await.unwrap();
+    let _ = s.write_all(request(100 * 1024).as_bytes()).await;
+    let got = read_until_closed(&mut s, Duration::from_secs(5)).await;
+    let text = String::from_utf8_lossy(&got);
+    assert!(
+        got.is_empty() || text.starts_with("HTTP/1.1 431"),
+        "100 KiB of headers got: {text}"
+    );
+    // So are many small headers.
+    let many: String = (0..500).map(|i| format!("X-H{i}: v\r\n")).collect();
+    let mut s = TcpStream::connect(server.addr).await.unwrap();
+    let _ = s
+        .write_all(format!("GET /health HTTP/1.1\r\nHost: 127.0.0.1\r\n{many}\r\n").as_bytes())
+        .await;
+    let got = read_until_closed(&mut s, Duration::from_secs(5)).await;
+    let text = String::from_utf8_lossy(&got);
+    assert!(
+        got.is_empty() || text.starts_with("HTTP/1.1 431"),
+        "500 headers got: {text}"
+    );
+    health_ok(&server.url()).await;
+    tokio::time::timeout(Duration::from_secs(10), server.stop())
+        .await
+        .expect("shuts down")
+        .unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_closes_idle_connections_at_once_and_stalled_ones_by_the_header_timeout() {
+    let mut cfg = config();
+    cfg.header_read_timeout_ms = 800;
+    let server = start(cfg).await;
+    // An idle keep-alive connection after one answered request...
+    let mut idle = TcpStream::connect(server.addr).await.unwrap();
+    idle.write_all(b"GET /live HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+        .await
+        .unwrap();
+    let mut buf = [0u8; 1024];
+    let n = idle.read(&mut buf).await.unwrap();
+    assert!(buf[..n].starts_with(b"HTTP/1.1 200"));
+    // ...and one whose request has begun but stalls: it counts as in flight, so shutdown
+    // waits for it, but only until the header timeout cuts it off.
+    let mut stalled = TcpStream::connect(server.addr).await.unwrap();
+    stalled.write_all(b"GET /live HTTP/1.1\r\n").await.unwrap();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let t0 = Instant::now();
+    let stop = tokio::spawn(server.stop());
+    let idle_closed = read_until_closed(&mut idle, Duration::from_secs(5)).await;
+    assert!(idle_closed.is_empty());
+    assert!(
+        t0.elapsed() < Duration::from_millis(400),
+        "the idle connection stayed open {:?} into shutdown",
+        t0.elapsed()
+    );
+    tokio::time::timeout(Duration::from_secs(5), stop)
+        .await
+        .expect("shutdown waited past the header timeout")
+        .unwrap()
+        .unwrap();
+    let waited = t0.elapsed();
+    assert!(
+        waited < Duration::from_secs(3),
+        "shutdown took {waited:?} with an 800 ms header timeout"
+    );
+    let _ = read_until_closed(&mut stalled, Duration::from_secs(1)).await;
+}
