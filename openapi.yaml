@@ -14,12 +14,33 @@ paths:
       operationId: health
       responses:
         '200':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/Status'
+        '431':
+          description: request line and headers over --max-header-bytes
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '503':
           description: warming up or shutting down
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
@@ -32,10 +53,26 @@ paths:
       operationId: info
       responses:
         '200':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/Info'
+        '431':
+          description: request line and headers over --max-header-bytes
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /live:
     get:
       tags:
@@ -44,10 +81,26 @@ paths:
       operationId: live
       responses:
         '200':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/Status'
+        '431':
+          description: request line and headers over --max-header-bytes
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /metrics:
     get:
       tags:
@@ -57,8 +110,24 @@ paths:
       responses:
         '200':
           description: Prometheus text format
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             text/plain: {}
+        '431':
+          description: request line and headers over --max-header-bytes
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /v1/inpaint:
     post:
       tags:
@@ -141,6 +210,10 @@ paths:
             x-queue-time:
               schema:
                 type: string
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
             x-total-time:
               schema:
                 type: string
@@ -153,30 +226,66 @@ paths:
                 $ref: '#/components/schemas/ImageBytes'
         '400':
           description: malformed body or image
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '401':
           description: missing or wrong API key
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '408':
+          description: the body did not arrive within --body-read-timeout-ms
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '413':
           description: body over the payload limit
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '415':
           description: unsupported content type
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
           description: invalid mask, palette, parameters or map size
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
@@ -189,24 +298,54 @@ paths:
                 type: integer
                 format: int64
                 minimum: 0
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '431':
+          description: request line and headers over --max-header-bytes
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '500':
           description: internal error
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '503':
           description: not ready or shutting down
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '504':
           description: request timed out
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
@@ -234,6 +373,10 @@ paths:
             x-queue-time:
               schema:
                 type: string
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
             x-total-time:
               schema:
                 type: string
@@ -242,26 +385,62 @@ paths:
               schema:
                 $ref: '#/components/schemas/OccupancyAnswer'
         '400':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '401':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '408':
+          description: the body did not arrive within --body-read-timeout-ms
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '413':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '415':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
@@ -273,21 +452,51 @@ paths:
                 type: integer
                 format: int64
                 minimum: 0
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '431':
+          description: request line and headers over --max-header-bytes
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '500':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '503':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '504':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
@@ -313,6 +522,10 @@ paths:
             x-queue-time:
               schema:
                 type: string
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
             x-total-time:
               schema:
                 type: string
@@ -321,27 +534,63 @@ paths:
               schema:
                 $ref: '#/components/schemas/ExploreResponse'
         '400':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '401':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '408':
+          description: the body did not arrive within --body-read-timeout-ms
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '413':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '415':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
           description: robot in a wall, footprint larger than the map, bad parameters
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
@@ -353,21 +602,51 @@ paths:
                 type: integer
                 format: int64
                 minimum: 0
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '431':
+          description: request line and headers over --max-header-bytes
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '500':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '503':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '504':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
@@ -395,6 +674,10 @@ paths:
             x-queue-time:
               schema:
                 type: string
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
             x-total-time:
               schema:
                 type: string
@@ -403,27 +686,63 @@ paths:
               schema:
                 $ref: '#/components/schemas/NavigateResponse'
         '400':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '401':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '408':
+          description: the body did not arrive within --body-read-timeout-ms
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '413':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '415':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
           description: robot in a wall, goal outside the map, bad parameters (`validation`); no route (`no_path`)
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
@@ -435,21 +754,51 @@ paths:
                 type: integer
                 format: int64
                 minimum: 0
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '431':
+          description: request line and headers over --max-header-bytes
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '500':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '503':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '504':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
@@ -560,6 +909,10 @@ paths:
             x-queue-time:
               schema:
                 type: string
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
             x-total-time:
               schema:
                 type: string
@@ -571,26 +924,62 @@ paths:
               schema:
                 $ref: '#/components/schemas/ImageBytes'
         '400':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '401':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '408':
+          description: the body did not arrive within --body-read-timeout-ms
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '413':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '415':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
@@ -602,21 +991,51 @@ paths:
                 type: integer
                 format: int64
                 minimum: 0
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '431':
+          description: request line and headers over --max-header-bytes
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '500':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '503':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '504':
+          headers:
+            x-request-id:
+              schema:
+                type: string
+              description: 'the request''s id: the caller''s `x-request-id` if it sent one, else a generated UUID; every log line of the request carries it'
           content:
             application/json:
               schema:

@@ -1,10 +1,12 @@
 //! The OpenAPI document, generated from the handlers' annotations and the wire types;
 //! `openapi.yaml` at the repository root is this document, kept current by a test.
 
+use utoipa::openapi::header::HeaderBuilder;
+use utoipa::openapi::path::Operation;
 use utoipa::openapi::schema::{
     AllOfBuilder, ObjectBuilder, OneOfBuilder, Schema, SchemaType, Type,
 };
-use utoipa::openapi::RefOr;
+use utoipa::openapi::{ContentBuilder, Ref, RefOr, ResponseBuilder};
 use utoipa::OpenApi;
 
 use super::routes::{plan, predict, probe};
@@ -105,9 +107,60 @@ fn exactly_one_source(doc: &mut utoipa::openapi::OpenApi) {
     }
 }
 
+/// What the server's outer layers add to every operation, which no handler annotation sees:
+/// the `x-request-id` header on every answer, 431 for oversized headers, and 408 for a body
+/// that does not arrive in time on the operations that read one.
+fn server_layers(doc: &mut utoipa::openapi::OpenApi) {
+    let error = |description: &str| {
+        RefOr::T(
+            ResponseBuilder::new()
+                .description(description)
+                .content(
+                    "application/json",
+                    ContentBuilder::new()
+                        .schema(Some(Ref::from_schema_name("ErrorBody")))
+                        .build(),
+                )
+                .build(),
+        )
+    };
+    let request_id = HeaderBuilder::new()
+        .schema(Some(
+            ObjectBuilder::new().schema_type(SchemaType::new(Type::String)),
+        ))
+        .description(Some(
+            "the request's id: the caller's `x-request-id` if it sent one, else a generated UUID; \
+             every log line of the request carries it",
+        ))
+        .build();
+    for item in doc.paths.paths.values_mut() {
+        let ops: [(&mut Option<Operation>, bool); 2] =
+            [(&mut item.get, false), (&mut item.post, true)];
+        for (op, reads_body) in ops {
+            let Some(op) = op.as_mut() else { continue };
+            let responses = &mut op.responses.responses;
+            responses
+                .entry("431".into())
+                .or_insert_with(|| error("request line and headers over --max-header-bytes"));
+            if reads_body {
+                responses.entry("408".into()).or_insert_with(|| {
+                    error("the body did not arrive within --body-read-timeout-ms")
+                });
+            }
+            for response in responses.values_mut() {
+                if let RefOr::T(r) = response {
+                    r.headers
+                        .insert("x-request-id".into(), RefOr::T(request_id.clone()));
+                }
+            }
+        }
+    }
+}
+
 pub fn document() -> utoipa::openapi::OpenApi {
     let mut doc = ApiDoc::openapi();
     exactly_one_source(&mut doc);
+    server_layers(&mut doc);
     doc
 }
 
