@@ -426,6 +426,7 @@ async fn a_50_mb_body_and_a_decompression_bomb_are_refused() {
         "{}",
         String::from_utf8_lossy(&b)
     );
+    assert_eq!(error_type(&b), "validation");
     still_serving(&app).await;
 }
 

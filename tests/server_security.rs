@@ -511,3 +511,78 @@ async fn shutdown_closes_idle_connections_at_once_and_stalled_ones_by_the_header
     );
     let _ = read_until_closed(&mut stalled, Duration::from_secs(1)).await;
 }
+
+/// A PNG that claims `width` x `height` pixels in a valid header, followed by the start of a
+/// compressed stream and nothing more: what a decompression bomb looks like before its pixels.
+fn png_claiming(width: u32, height: u32) -> Vec<u8> {
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    let mut chunk = |kind: &[u8], data: &[u8]| {
+        let mut body = kind.to_vec();
+        body.extend_from_slice(data);
+        png.extend_from_slice(&(data.len() as u32).to_be_bytes());
+        png.extend_from_slice(&body);
+        png.extend_from_slice(&crc32fast::hash(&body).to_be_bytes());
+    };
+    let mut ihdr = width.to_be_bytes().to_vec();
+    ihdr.extend_from_slice(&height.to_be_bytes());
+    ihdr.extend_from_slice(&[8, 2, 0, 0, 0]); // 8-bit RGB, deflate, no filter, no interlace
+    chunk(b"IHDR", &ihdr);
+    chunk(b"IDAT", &[0x78, 0x9c]); // a zlib header and no data
+    chunk(b"IEND", &[]);
+    png
+}
+
+#[tokio::test]
+async fn a_png_header_claiming_too_many_pixels_is_refused_before_any_allocation() {
+    let mut cfg = config();
+    cfg.max_pixels = 1000 * 1000;
+    let (app, _) = app_with(cfg).await;
+    // 60000 x 60000 RGB would be 10 GB decoded; the answer must come from the header alone.
+    for (w, h) in [(60_000, 60_000), (1001, 1000)] {
+        let t0 = Instant::now();
+        let (s, _, b) = send(
+            &app,
+            post_bytes("/v1/inpaint", "image/png", png_claiming(w, h)),
+        )
+        .await;
+        assert_eq!(
+            s,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "{w}x{h}: {}",
+            String::from_utf8_lossy(&b)
+        );
+        assert_eq!(error_type(&b), "validation");
+        let msg = String::from_utf8_lossy(&b);
+        assert!(msg.contains(&w.to_string()), "{msg}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(1),
+            "{w}x{h} took {:?}",
+            t0.elapsed()
+        );
+    }
+    // The widest row PNG allows trips the decoder's own allocation budget before the pixel
+    // check: refused at once, as 400 rather than 422 (the kind depends on which guard fires).
+    let (s, _, b) = send(
+        &app,
+        post_bytes("/v1/inpaint", "image/png", png_claiming(i32::MAX as u32, 2)),
+    )
+    .await;
+    let msg = String::from_utf8_lossy(&b);
+    assert!(
+        s == StatusCode::BAD_REQUEST || s == StatusCode::UNPROCESSABLE_ENTITY,
+        "{s}: {msg}"
+    );
+    assert!(msg.contains("limit") && msg.contains("smaller"), "{msg}");
+    // Within the limit the same header is read on and found truncated: 400, not 422.
+    let (s, _, b) = send(
+        &app,
+        post_bytes("/v1/inpaint", "image/png", png_claiming(500, 500)),
+    )
+    .await;
+    assert_eq!(
+        s,
+        StatusCode::BAD_REQUEST,
+        "{}",
+        String::from_utf8_lossy(&b)
+    );
+}
