@@ -21,6 +21,9 @@ data:
   MAPMAE_QUEUE_DEPTH: "64"
   MAPMAE_PAYLOAD_LIMIT: "8388608"
   MAPMAE_MAX_PIXELS: "16777216"
+  MAPMAE_MAX_HEADER_BYTES: "65536"
+  # MAPMAE_CORS_ORIGIN is left out: unset, the server sends no CORS headers, which is right for
+  # a service called from robots and other servers rather than from browser pages.
   # These three bound how long an admitted request can live, hence the drain time that
   # terminationGracePeriodSeconds must cover.
   MAPMAE_HEADER_READ_TIMEOUT_MS: "10000"
