@@ -449,11 +449,16 @@ async fn oversized_headers_get_431_or_a_closed_connection_and_the_server_keeps_s
     let _ = s.write_all(request(100 * 1024).as_bytes()).await;
     let got = read_until_closed(&mut s, Duration::from_secs(5)).await;
     let text = String::from_utf8_lossy(&got);
+    // hyper's buffer bound overshoots by a read, so the server's own limit answers this one,
+    // in the JSON error shape and with a request id.
     assert!(
-        got.is_empty() || text.starts_with("HTTP/1.1 431"),
+        text.starts_with("HTTP/1.1 431"),
         "100 KiB of headers got: {text}"
     );
-    // So are many small headers.
+    assert!(text.contains("x-request-id"), "{text}");
+    let body = &text[text.find("\r\n\r\n").unwrap() + 4..];
+    assert_eq!(error_type(body.as_bytes()), "payload_too_large");
+    // Many small headers: past hyper's count limit of 100.
     let many: String = (0..500).map(|i| format!("X-H{i}: v\r\n")).collect();
     let mut s = TcpStream::connect(server.addr).await.unwrap();
     let _ = s
@@ -461,9 +466,16 @@ async fn oversized_headers_get_431_or_a_closed_connection_and_the_server_keeps_s
         .await;
     let got = read_until_closed(&mut s, Duration::from_secs(5)).await;
     let text = String::from_utf8_lossy(&got);
+    // hyper refuses these itself, before any of the server's code runs.
+    assert!(text.starts_with("HTTP/1.1 431"), "500 headers got: {text}");
+    // And a megabyte of headers is cut off (431, or closed while it is still being sent).
+    let mut s = TcpStream::connect(server.addr).await.unwrap();
+    let _ = s.write_all(request(1024 * 1024).as_bytes()).await;
+    let got = read_until_closed(&mut s, Duration::from_secs(5)).await;
+    let text = String::from_utf8_lossy(&got);
     assert!(
         got.is_empty() || text.starts_with("HTTP/1.1 431"),
-        "500 headers got: {text}"
+        "1 MiB of headers got: {text}"
     );
     health_ok(&server.url()).await;
     tokio::time::timeout(Duration::from_secs(10), server.stop())
