@@ -320,6 +320,21 @@ async fn health_ok(base: &str) {
     assert_eq!(r.status(), 200);
 }
 
+/// After a hostile client, a normal one is still answered, and shutdown is prompt.
+async fn serves_then_stops(server: mapmae::server::Spawned) {
+    health_ok(&server.url()).await;
+    tokio::time::timeout(Duration::from_secs(10), server.stop())
+        .await
+        .expect("shuts down")
+        .unwrap();
+}
+
+/// The `error_type` of a raw HTTP/1 answer's JSON body.
+fn raw_error_type(answer: &str) -> String {
+    let body = answer.split_once("\r\n\r\n").map_or("", |(_, b)| b);
+    error_type(body.as_bytes())
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_that_stalls_in_its_headers_is_cut_off_while_others_are_served() {
     let mut cfg = config();
@@ -360,11 +375,7 @@ async fn a_client_that_stalls_in_its_headers_is_cut_off_while_others_are_served(
         waited >= Duration::from_millis(200) && waited < Duration::from_secs(3),
         "cut off after {waited:?}, not after the 300 ms header timeout"
     );
-    health_ok(&base).await;
-    tokio::time::timeout(Duration::from_secs(10), server.stop())
-        .await
-        .expect("shuts down")
-        .unwrap();
+    serves_then_stops(server).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -413,17 +424,12 @@ async fn a_trickled_body_gets_408_after_the_body_timeout() {
     let text = String::from_utf8_lossy(&got);
     assert!(text.starts_with("HTTP/1.1 408"), "{text}");
     assert!(text.to_ascii_lowercase().contains("x-request-id"), "{text}");
-    let body = &text[text.find("\r\n\r\n").unwrap() + 4..];
-    assert_eq!(error_type(body.as_bytes()), "timeout");
+    assert_eq!(raw_error_type(&text), "timeout");
     assert!(
         waited >= Duration::from_millis(250) && waited < Duration::from_secs(3),
         "answered after {waited:?}, not after the 300 ms body timeout"
     );
-    health_ok(&server.url()).await;
-    tokio::time::timeout(Duration::from_secs(10), server.stop())
-        .await
-        .expect("shuts down")
-        .unwrap();
+    serves_then_stops(server).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -456,8 +462,7 @@ async fn oversized_headers_get_431_or_a_closed_connection_and_the_server_keeps_s
         "100 KiB of headers got: {text}"
     );
     assert!(text.contains("x-request-id"), "{text}");
-    let body = &text[text.find("\r\n\r\n").unwrap() + 4..];
-    assert_eq!(error_type(body.as_bytes()), "payload_too_large");
+    assert_eq!(raw_error_type(&text), "payload_too_large");
     // Many small headers: past hyper's count limit of 100.
     let many: String = (0..500).map(|i| format!("X-H{i}: v\r\n")).collect();
     let mut s = TcpStream::connect(server.addr).await.unwrap();
@@ -477,11 +482,7 @@ async fn oversized_headers_get_431_or_a_closed_connection_and_the_server_keeps_s
         got.is_empty() || text.starts_with("HTTP/1.1 431"),
         "1 MiB of headers got: {text}"
     );
-    health_ok(&server.url()).await;
-    tokio::time::timeout(Duration::from_secs(10), server.stop())
-        .await
-        .expect("shuts down")
-        .unwrap();
+    serves_then_stops(server).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
