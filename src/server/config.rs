@@ -49,7 +49,7 @@ pub struct ServerConfig {
     /// If set, inference and planning endpoints need `Authorization: Bearer <key>` (or
     /// `x-api-key`); health, metrics and docs stay open.
     #[arg(long, env = "MAPMAE_API_KEY", hide_env_values = true)]
-    pub api_key: Option<String>,
+    pub api_key: Option<ApiKey>,
     /// Most time, in milliseconds, a client may take to send a request's line and headers;
     /// past it the connection is closed, so a client that trickles headers cannot hold a
     /// connection open.
@@ -101,6 +101,36 @@ impl ServerConfig {
         } else {
             weights.join(super::PLACEHOLDER_MODEL)
         }
+    }
+}
+
+/// The API key, kept out of `Debug` output so a logged or printed configuration cannot leak it.
+#[derive(Clone, PartialEq, Eq)]
+pub struct ApiKey(String);
+
+impl ApiKey {
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Debug for ApiKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("ApiKey(<redacted>)")
+    }
+}
+
+impl From<&str> for ApiKey {
+    fn from(s: &str) -> Self {
+        ApiKey(s.to_string())
+    }
+}
+
+impl std::str::FromStr for ApiKey {
+    type Err = std::convert::Infallible;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Ok(ApiKey(s.to_string()))
     }
 }
 
@@ -160,6 +190,18 @@ mod tests {
         assert!(ServerConfig::parse_from(["mapmae-server"])
             .cors_origins
             .is_empty());
+    }
+
+    #[test]
+    fn the_api_key_never_shows_in_debug_output() {
+        let c = ServerConfig::parse_from(["mapmae-server", "--api-key", "hunter2-secret"]);
+        assert_eq!(
+            c.api_key.as_ref().map(ApiKey::as_str),
+            Some("hunter2-secret")
+        );
+        let printed = format!("{c:?}");
+        assert!(!printed.contains("hunter2"), "{printed}");
+        assert!(printed.contains("redacted"), "{printed}");
     }
 
     #[test]

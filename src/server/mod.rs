@@ -33,7 +33,7 @@ use tower_http::trace::{DefaultOnResponse, TraceLayer};
 use tracing::Level;
 use utoipa_swagger_ui::SwaggerUi;
 
-pub use config::ServerConfig;
+pub use config::{ApiKey, ServerConfig};
 pub use error::ApiError;
 pub use state::{AppState, ModelInfo, SharedState};
 
@@ -245,7 +245,7 @@ async fn require_key(State(st): State<SharedState>, req: Request, next: Next) ->
             .and_then(|v| v.strip_prefix("Bearer "));
         let plain = h.get("x-api-key").and_then(|v| v.to_str().ok());
         // Both are checked (no short-circuit), so which header carried the key does not show.
-        let ok = key_matches(key, bearer) | key_matches(key, plain);
+        let ok = key_matches(key.as_str(), bearer) | key_matches(key.as_str(), plain);
         if !ok {
             return ApiError::Unauthorized.into_response();
         }
