@@ -39,7 +39,7 @@ pub use state::{AppState, ModelInfo, SharedState};
 
 use crate::engine::{Engine, EngineConfig};
 use crate::mapio::DecodeLimits;
-use crate::model::Mae;
+use crate::model::{Mae, ModelError};
 use crate::predictor::{Baseline, BaselineKind, MaePredictor, MapPredictor};
 
 /// The header that carries a request's id: kept when the caller sends one, generated (a UUID)
@@ -134,9 +134,18 @@ pub fn load_predictor(
         )));
     }
     let device = candle_core::Device::Cpu;
-    let mae = Mae::load_dir(&dir, &device).map_err(|source| StartError::Model {
-        path: dir.display().to_string(),
-        source,
+    let mae = Mae::load_dir(&dir, &device).map_err(|source| {
+        // Name the file at fault: read errors and config errors carry their own path; anything
+        // else (truncated file, missing or mis-shaped tensor) is the weights not fitting the
+        // shapes config.json declares.
+        let path = match &source {
+            ModelError::Io { path, .. } | ModelError::Config { path, .. } => path.clone(),
+            _ => dir.join("model.safetensors"),
+        };
+        StartError::Model {
+            path: path.display().to_string(),
+            source,
+        }
     })?;
     let cfg = mae.config().clone();
     let labels =
