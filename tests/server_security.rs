@@ -573,19 +573,16 @@ async fn a_png_header_claiming_too_many_pixels_is_refused_before_any_allocation(
             t0.elapsed()
         );
     }
-    // The widest row PNG allows trips the decoder's own allocation budget before the pixel
-    // check: refused at once, as 400 rather than 422 (the kind depends on which guard fires).
+    // The widest row PNG allows would trip the decoder's own allocation budget; the header is
+    // read first, so it is the same pixel-limit refusal as any other oversized map.
     let (s, _, b) = send(
         &app,
         post_bytes("/v1/inpaint", "image/png", png_claiming(i32::MAX as u32, 2)),
     )
     .await;
     let msg = String::from_utf8_lossy(&b);
-    assert!(
-        s == StatusCode::BAD_REQUEST || s == StatusCode::UNPROCESSABLE_ENTITY,
-        "{s}: {msg}"
-    );
-    assert!(msg.contains("limit") && msg.contains("smaller"), "{msg}");
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{msg}");
+    assert!(msg.contains("\"validation\""), "{msg}");
     // Within the limit the same header is read on and found truncated: 400, not 422.
     let (s, _, b) = send(
         &app,
