@@ -1103,6 +1103,7 @@ components:
       - no_path
       - unauthorized
       - not_found
+      - method_not_allowed
       - overloaded
       - not_ready
       - timeout

@@ -206,6 +206,20 @@ async fn probes_info_metrics_docs_and_openapi() {
     let (s, _, b) = send(&app, get("/nope")).await;
     assert_eq!(s, StatusCode::NOT_FOUND);
     assert_eq!(error_type(&b), "not_found");
+    // A known path with the wrong method: the JSON shape too, and Allow says what to use.
+    for (req, allow) in [
+        (get("/v1/inpaint"), "POST"),
+        (post_json("/health", &serde_json::json!({})), "GET"),
+    ] {
+        let (s, h, b) = send(&app, req).await;
+        assert_eq!(s, StatusCode::METHOD_NOT_ALLOWED);
+        assert_eq!(error_type(&b), "method_not_allowed");
+        let allowed = h.get("allow").map(|v| v.to_str().unwrap().to_string());
+        assert!(
+            allowed.as_deref().is_some_and(|a| a.contains(allow)),
+            "Allow should name {allow}: {allowed:?}"
+        );
+    }
 }
 
 #[tokio::test]

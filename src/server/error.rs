@@ -30,6 +30,8 @@ pub enum ApiError {
     Unauthorized,
     #[error("{0}")]
     NotFound(String),
+    #[error("{0}")]
+    MethodNotAllowed(String),
     #[error("{message}")]
     Overloaded { message: String, retry_after_s: u64 },
     #[error("{0}")]
@@ -52,6 +54,7 @@ impl ApiError {
             ApiError::Validation(_) | ApiError::NoPath(_) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
+            ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::Overloaded { .. } => StatusCode::TOO_MANY_REQUESTS,
             ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Timeout(_) => StatusCode::GATEWAY_TIMEOUT,
@@ -69,6 +72,7 @@ impl ApiError {
             ApiError::NoPath(_) => ErrorKind::NoPath,
             ApiError::Unauthorized => ErrorKind::Unauthorized,
             ApiError::NotFound(_) => ErrorKind::NotFound,
+            ApiError::MethodNotAllowed(_) => ErrorKind::MethodNotAllowed,
             ApiError::Overloaded { .. } => ErrorKind::Overloaded,
             ApiError::Unavailable(_) => ErrorKind::NotReady,
             ApiError::Timeout(_) | ApiError::BodyTimeout(_) => ErrorKind::Timeout,

@@ -287,6 +287,13 @@ async fn not_found() -> ApiError {
     ApiError::NotFound("no such endpoint; see /docs".into())
 }
 
+/// The router adds `Allow` to this answer, so a client learns the right method from either.
+async fn method_not_allowed(method: axum::http::Method) -> ApiError {
+    ApiError::MethodNotAllowed(format!(
+        "this endpoint does not take {method}; the Allow header lists the methods it does"
+    ))
+}
+
 fn panic_response(_: Box<dyn std::any::Any + Send + 'static>) -> Response {
     ApiError::Internal("a handler panicked".into()).into_response()
 }
@@ -309,6 +316,7 @@ pub fn router(state: SharedState) -> Router {
         .merge(api)
         .merge(open)
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::document()))
+        .method_not_allowed_fallback(method_not_allowed)
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(state.config.payload_limit))
         .layer(CatchPanicLayer::custom(panic_response));

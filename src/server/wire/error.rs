@@ -22,6 +22,8 @@ pub enum ErrorKind {
     Unauthorized,
     /// No such endpoint.
     NotFound,
+    /// The endpoint exists but not for this method; `Allow` lists the ones it takes.
+    MethodNotAllowed,
     /// Too many requests in flight or queued: retry after `Retry-After`.
     Overloaded,
     /// Warming up or shutting down.
@@ -43,6 +45,7 @@ impl ErrorKind {
             ErrorKind::NoPath => "no_path",
             ErrorKind::Unauthorized => "unauthorized",
             ErrorKind::NotFound => "not_found",
+            ErrorKind::MethodNotAllowed => "method_not_allowed",
             ErrorKind::Overloaded => "overloaded",
             ErrorKind::NotReady => "not_ready",
             ErrorKind::Timeout => "timeout",
@@ -79,6 +82,7 @@ mod tests {
             ErrorKind::NoPath,
             ErrorKind::Unauthorized,
             ErrorKind::NotFound,
+            ErrorKind::MethodNotAllowed,
             ErrorKind::Overloaded,
             ErrorKind::NotReady,
             ErrorKind::Timeout,
