@@ -13,7 +13,8 @@
 //! - **Sensing.** A robot observes the true classes in a square footprint of `footprint` pixels
 //!   (default [`sim::DEFAULT_FOOTPRINT`] = 48, i.e. 3x3 patches) around its cell
 //!   ([`crate::grid::footprint_window`]: near the top or left edge the window slides inward
-//!   rather than shrink, the same window the model's footprint masks reveal). It senses once at the start and once at the end of every step, not while moving.
+//!   rather than shrink, the same window the model's footprint masks reveal). It senses once at
+//!   the start and once at the end of every step, not while moving.
 //! - **Moving.** A step is at most `max_step` moves along the planned path (a move is one
 //!   8-connected step, [`cell::MOVES`], of length [`cell::move_len`]: 1 straight, sqrt 2
 //!   diagonal; paths never cut corners). *Without prediction* the robot only moves through

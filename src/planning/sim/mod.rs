@@ -29,7 +29,7 @@ pub use motion::{advance, move_blocker, MoveRule, StepOutcome, StopReason};
 pub use navigation::{
     simulate_navigation, LocalNavigator, NavEnd, NavQuery, NavRun, NavSimConfig, NavigatePlanner,
 };
-pub use sensing::{check_footprint, sense, KnownMap, DEFAULT_FOOTPRINT};
+pub use sensing::{sense, KnownMap, DEFAULT_FOOTPRINT};
 
 use super::error::PlanError;
 use crate::grid::ClassMap;

@@ -86,7 +86,11 @@ pub(super) fn check_truth(truth: &ClassMap, known: &KnownMap) -> Result<(), Plan
 }
 
 /// The footprints a simulated robot may have on a `width` x `height` map.
-pub fn check_footprint(footprint: usize, width: usize, height: usize) -> Result<(), PlanError> {
+pub(super) fn check_footprint(
+    footprint: usize,
+    width: usize,
+    height: usize,
+) -> Result<(), PlanError> {
     // 3 px at least, so a robot always sees its 8 neighbours and can leave its cell.
     if footprint < 3 || footprint > width.min(height) {
         return Err(PlanError::invalid(format!(
