@@ -118,15 +118,11 @@ pub fn decode_image(bytes: &[u8], limits: &DecodeLimits) -> Result<DynamicImage>
         ImageKind::Png => {
             // PNG requires IHDR first, so its size is known from bytes 16..24 before any decoder
             // runs: a claimed size over the pixel limit is then refused as too large, not as a
-            // decoder allocation failure.
+            // decoder allocation failure. A stream without IHDR there is refused by the decoder.
             if let Some(ihdr) = bytes.get(12..24).filter(|h| h.starts_with(b"IHDR")) {
                 let side = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]) as u64;
                 limits.check(side(&ihdr[4..8]), side(&ihdr[8..12]))?;
             }
-            let (w, h) = png_reader(bytes, limits)
-                .into_dimensions()
-                .map_err(|e| png_error(e, bytes.len()))?;
-            limits.check(w as u64, h as u64)?;
             png_reader(bytes, limits)
                 .decode()
                 .map_err(|e| png_error(e, bytes.len()))
