@@ -31,15 +31,11 @@ async fn queued_work_of_a_client_that_hangs_up_is_withdrawn_and_others_are_unaff
     // The trained default, one worker, one map per forward: a 32-sample uncertainty request is
     // then 32 forwards, so the quitters' work would take seconds if it were computed.
     let mut cfg = ServerConfig::for_model(ServerConfig::default_model_dir().display().to_string());
-    cfg.port = 0;
     cfg.workers = 1;
     cfg.max_batch = 1;
-    let server = tokio::time::timeout(Duration::from_secs(60), mapmae::server::spawn(cfg))
-        .await
-        .expect("bound in time")
-        .expect("server starts");
+    let server = spawn_server(cfg).await;
     let base = server.url();
-    let addr = base.trim_start_matches("http://").to_string();
+    let addr = server.addr;
     let map = png(&floor_map().to_rgb());
     let before = dropped_total(&base).await;
 
@@ -50,7 +46,7 @@ async fn queued_work_of_a_client_that_hangs_up_is_withdrawn_and_others_are_unaff
     );
     let mut quitters = Vec::new();
     for _ in 0..QUITTERS {
-        let mut s = TcpStream::connect(&addr).await.unwrap();
+        let mut s = TcpStream::connect(addr).await.unwrap();
         s.write_all(head.as_bytes()).await.unwrap();
         s.write_all(&map).await.unwrap();
         quitters.push(s);

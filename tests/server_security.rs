@@ -285,14 +285,6 @@ async fn cors_is_off_by_default_and_only_configured_origins_are_allowed() {
     assert!(exposed.contains("x-request-id"), "{exposed}");
 }
 
-async fn start(mut cfg: ServerConfig) -> mapmae::server::Spawned {
-    cfg.port = 0;
-    tokio::time::timeout(Duration::from_secs(60), mapmae::server::spawn(cfg))
-        .await
-        .expect("bound in time")
-        .expect("server starts")
-}
-
 /// Reads until the server closes the connection (or resets it); what it sent before.
 async fn read_until_closed(stream: &mut TcpStream, within: Duration) -> Vec<u8> {
     let mut got = Vec::new();
@@ -339,7 +331,7 @@ fn raw_error_type(answer: &str) -> String {
 async fn a_client_that_stalls_in_its_headers_is_cut_off_while_others_are_served() {
     let mut cfg = config();
     cfg.header_read_timeout_ms = 300;
-    let server = start(cfg).await;
+    let server = spawn_server(cfg).await;
     let base = server.url();
     // One sends half a request line, one sends headers without the blank line, one nothing.
     let partials: [&[u8]; 3] = [
@@ -382,7 +374,7 @@ async fn a_client_that_stalls_in_its_headers_is_cut_off_while_others_are_served(
 async fn a_trickled_body_gets_408_after_the_body_timeout() {
     let mut cfg = config();
     cfg.body_read_timeout_ms = 300;
-    let server = start(cfg).await;
+    let server = spawn_server(cfg).await;
     let mut s = TcpStream::connect(server.addr).await.unwrap();
     s.write_all(
         b"POST /v1/inpaint HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\n\
@@ -434,7 +426,7 @@ async fn a_trickled_body_gets_408_after_the_body_timeout() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn oversized_headers_get_431_or_a_closed_connection_and_the_server_keeps_serving() {
-    let server = start(config()).await;
+    let server = spawn_server(config()).await;
     let request = |header_bytes: usize| {
         format!(
             "GET /health HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Big: {}\r\nConnection: close\r\n\r\n",
@@ -489,7 +481,7 @@ async fn oversized_headers_get_431_or_a_closed_connection_and_the_server_keeps_s
 async fn shutdown_closes_idle_connections_at_once_and_stalled_ones_by_the_header_timeout() {
     let mut cfg = config();
     cfg.header_read_timeout_ms = 800;
-    let server = start(cfg).await;
+    let server = spawn_server(cfg).await;
     // An idle keep-alive connection after one answered request...
     let mut idle = TcpStream::connect(server.addr).await.unwrap();
     idle.write_all(b"GET /live HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")

@@ -48,6 +48,15 @@ pub async fn app() -> Router {
     app_with(config()).await.0
 }
 
+/// The server on a real socket (an ephemeral port on 127.0.0.1), bound within a minute.
+pub async fn spawn_server(mut cfg: ServerConfig) -> server::Spawned {
+    cfg.port = 0;
+    tokio::time::timeout(std::time::Duration::from_secs(60), server::spawn(cfg))
+        .await
+        .expect("bound in time")
+        .expect("server starts")
+}
+
 /// A 224x224 floor: outside border, walls, two rooms and a door.
 pub fn floor_map() -> ClassMap {
     let mut m = ClassMap::filled(224, 224, Class::Outside);
