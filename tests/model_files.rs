@@ -19,7 +19,7 @@ fn copy() -> tempfile::TempDir {
     dir
 }
 
-/// The start-up error for `dir`, which must exist.
+/// The start-up error for `dir`, which must fail to load.
 fn start_error(dir: &Path) -> String {
     match load_predictor(Some(dir.to_str().unwrap())) {
         Ok(_) => panic!("{} loaded although it is broken", dir.display()),
@@ -46,11 +46,7 @@ fn the_intact_copy_loads() {
 fn a_missing_directory_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let gone = dir.path().join("no-such-model");
-    let msg = load_predictor(Some(gone.to_str().unwrap()))
-        .err()
-        .expect("a missing directory must not load")
-        .to_string();
-    assert_names(&msg, &gone);
+    assert_names(&start_error(&gone), &gone);
 }
 
 #[test]
@@ -80,16 +76,15 @@ fn a_truncated_checkpoint_is_named() {
 fn a_corrupt_tensor_is_named() {
     let dir = copy();
     let weights = dir.path().join("model.safetensors");
-    let bytes = std::fs::read(&weights).unwrap();
+    let mut bytes = std::fs::read(&weights).unwrap();
     // The header is JSON after an 8-byte length: relabel the first tensor's dtype with one of
     // the same spelling length, so the header still parses but its byte range no longer fits.
     let at = bytes
         .windows(5)
         .position(|w| w == b"\"F32\"")
         .expect("the fixture stores f32 tensors");
-    let mut broken = bytes.clone();
-    broken[at + 1..at + 4].copy_from_slice(b"I64");
-    std::fs::write(&weights, &broken).unwrap();
+    bytes[at + 1..at + 4].copy_from_slice(b"I64");
+    std::fs::write(&weights, &bytes).unwrap();
     let msg = start_error(dir.path());
     assert_names(&msg, &weights);
 }
