@@ -1,9 +1,10 @@
 //! Inference kernels for CPU f32 that candle's generic ops pay extra for (the README's
-//! benchmark section gives the costs): a linear layer with the bias folded into the GEMM (`dst = bias; dst += x * W^T`),
-//! and attention that reads q, k and v straight out of the fused qkv matrix by stride and
-//! writes each head's output in place, so no head split, transpose or `contiguous()` copy
-//! happens, and the (sequence, head) pairs run in parallel with one single-threaded GEMM each
-//! (small GEMMs do not scale across threads). Training uses candle's differentiable ops.
+//! benchmark section gives the costs): a linear layer with the bias folded into the GEMM
+//! (`dst = bias; dst += x * W^T`), and attention that reads q, k and v straight out of the
+//! fused qkv matrix by stride and writes each head's output in place, so no head split,
+//! transpose or `contiguous()` copy happens, and the (sequence, head) pairs run in parallel
+//! with one single-threaded GEMM each (small GEMMs do not scale across threads). Training uses
+//! candle's differentiable ops.
 
 use super::gelu::exp_neg;
 use super::layers::Span;
