@@ -172,14 +172,14 @@ pub async fn uncertainty(
 ) -> Response {
     let s = st.clone();
     st.run("uncertainty", async move {
-        let (mut req, is_bare) = parse_body(&body, &q)?;
-        uncertainty_params(uq.n, uq.sigma, uq.seed)?;
-        if is_bare {
-            req.n = uq.n;
-            req.sigma = uq.sigma;
-            req.seed = uq.seed;
-        }
-        let params = req.uncertainty()?;
+        let (req, is_bare) = parse_body(&body, &q)?;
+        // The query's settings are checked either way; a bare image is read with them.
+        let from_query = uncertainty_params(uq.n, uq.sigma, uq.seed)?;
+        let params = if is_bare {
+            from_query
+        } else {
+            req.uncertainty()?
+        };
         let loaded = req.prepare(&s.limits, is_bare.then_some(&body.bytes[..]), &req.mask())?;
         let u = inference::uncertainty(&s.engine, &loaded.prepared, &params).await?;
         let (w, h) = (
