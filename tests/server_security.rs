@@ -302,6 +302,14 @@ async fn read_until_closed(stream: &mut TcpStream, within: Duration) -> Vec<u8> 
     got
 }
 
+/// Sends `request` on a fresh connection and reads the answer until the server closes it.
+/// Writing may fail once the server hangs up on an oversized request; what it sent still counts.
+async fn raw_answer(addr: std::net::SocketAddr, request: &[u8]) -> Vec<u8> {
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    let _ = s.write_all(request).await;
+    read_until_closed(&mut s, Duration::from_secs(5)).await
+}
+
 async fn health_ok(base: &str) {
     let r = reqwest::Client::new()
         .get(format!("{base}/health"))
@@ -434,18 +442,14 @@ async fn oversized_headers_get_431_or_a_closed_connection_and_the_server_keeps_s
         )
     };
     // 4 KiB of headers is ordinary and answered.
-    let mut s = TcpStream::connect(server.addr).await.unwrap();
-    s.write_all(request(4096).as_bytes()).await.unwrap();
-    let got = read_until_closed(&mut s, Duration::from_secs(5)).await;
+    let got = raw_answer(server.addr, request(4096).as_bytes()).await;
     assert!(
         got.starts_with(b"HTTP/1.1 200"),
         "{}",
         String::from_utf8_lossy(&got)
     );
-    // 100 KiB is past the 64 KiB default limit. Writing may fail once the server hangs up.
-    let mut s = TcpStream::connect(server.addr).await.unwrap();
-    let _ = s.write_all(request(100 * 1024).as_bytes()).await;
-    let got = read_until_closed(&mut s, Duration::from_secs(5)).await;
+    // 100 KiB is past the 64 KiB default limit.
+    let got = raw_answer(server.addr, request(100 * 1024).as_bytes()).await;
     let text = String::from_utf8_lossy(&got);
     // hyper's buffer bound overshoots by a read, so the server's own limit answers this one,
     // in the JSON error shape and with a request id.
@@ -457,18 +461,16 @@ async fn oversized_headers_get_431_or_a_closed_connection_and_the_server_keeps_s
     assert_eq!(raw_error_type(&text), "payload_too_large");
     // Many small headers: past hyper's count limit of 100.
     let many: String = (0..500).map(|i| format!("X-H{i}: v\r\n")).collect();
-    let mut s = TcpStream::connect(server.addr).await.unwrap();
-    let _ = s
-        .write_all(format!("GET /health HTTP/1.1\r\nHost: 127.0.0.1\r\n{many}\r\n").as_bytes())
-        .await;
-    let got = read_until_closed(&mut s, Duration::from_secs(5)).await;
+    let got = raw_answer(
+        server.addr,
+        format!("GET /health HTTP/1.1\r\nHost: 127.0.0.1\r\n{many}\r\n").as_bytes(),
+    )
+    .await;
     let text = String::from_utf8_lossy(&got);
     // hyper refuses these itself, before any of the server's code runs.
     assert!(text.starts_with("HTTP/1.1 431"), "500 headers got: {text}");
     // And a megabyte of headers is cut off (431, or closed while it is still being sent).
-    let mut s = TcpStream::connect(server.addr).await.unwrap();
-    let _ = s.write_all(request(1024 * 1024).as_bytes()).await;
-    let got = read_until_closed(&mut s, Duration::from_secs(5)).await;
+    let got = raw_answer(server.addr, request(1024 * 1024).as_bytes()).await;
     let text = String::from_utf8_lossy(&got);
     assert!(
         got.is_empty() || text.starts_with("HTTP/1.1 431"),
