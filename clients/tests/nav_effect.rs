@@ -39,7 +39,7 @@ async fn predictive_navigation_needs_fewer_steps_than_non_predictive() {
         map.id, with.steps, with.distance, with.surprises, without.steps, without.distance
     );
     assert!(
-        with.reached && without.reached,
+        with.reached() && without.reached(),
         "both must reach the goal: {with:?} / {without:?}"
     );
     assert!(

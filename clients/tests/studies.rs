@@ -361,7 +361,7 @@ async fn local_and_http_planners_give_identical_runs() {
         .await
         .unwrap();
         assert_eq!(l, h, "{policy:?}");
-        assert!(l.steps > 1 && l.reached, "{policy:?}: {l:?}");
+        assert!(l.steps > 1 && l.reached(), "{policy:?}: {l:?}");
         surprised += l.surprises + l.fallbacks;
     }
     // The predictive run must have hit what only it can: a wall the prediction hid, or a step

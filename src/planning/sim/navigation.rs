@@ -127,7 +127,6 @@ impl NavEnd {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NavRun {
-    pub reached: bool,
     pub end: NavEnd,
     pub steps: usize,
     /// Pixels travelled (1 per straight move, sqrt 2 per diagonal).
@@ -140,6 +139,13 @@ pub struct NavRun {
     pub waypoints: Vec<Cell>,
     /// Every cell travelled through, the start first.
     pub route: Vec<Cell>,
+}
+
+impl NavRun {
+    /// Whether the robot ended on the goal.
+    pub fn reached(&self) -> bool {
+        self.end == NavEnd::Goal
+    }
 }
 
 /// Drives one robot from `start` to `goal` on `truth`: it senses, then every step follows the
@@ -169,7 +175,6 @@ pub async fn simulate_navigation<P: NavigatePlanner>(
     sense(truth, &mut known, start, cfg.footprint)?;
     let mut pos = start;
     let mut run = NavRun {
-        reached: false,
         end: NavEnd::Cap,
         steps: 0,
         distance: 0.0,
@@ -223,7 +228,6 @@ pub async fn simulate_navigation<P: NavigatePlanner>(
         run.waypoints.push(pos);
     }
     if pos == goal {
-        run.reached = true;
         run.end = NavEnd::Goal;
     }
     Ok(run)
@@ -268,7 +272,7 @@ mod tests {
         ))
         .unwrap();
         assert!(
-            optimistic.reached && foreseen.reached,
+            optimistic.reached() && foreseen.reached(),
             "{optimistic:?} {foreseen:?}"
         );
         for run in [&optimistic, &foreseen] {
@@ -307,7 +311,7 @@ mod tests {
             &truth, start, goal, &pessimist, &mut blind,
         ))
         .unwrap();
-        assert_eq!((stuck.reached, stuck.end), (false, NavEnd::NoPath));
+        assert_eq!((stuck.reached(), stuck.end), (false, NavEnd::NoPath));
         let cap = NavSimConfig {
             max_steps: 2,
             ..base
@@ -353,7 +357,7 @@ mod tests {
             ..Default::default()
         };
         let run = ready(simulate_navigation(&truth, start, goal, &cfg, &mut wrong)).unwrap();
-        assert!(run.reached, "{run:?}");
+        assert!(run.reached(), "{run:?}");
         assert!(run.fallbacks > 0 && run.fallbacks <= run.steps, "{run:?}");
     }
 }

@@ -207,7 +207,7 @@ pub async fn run(
                     start: cells_to_field(&[pair.start]),
                     goal: cells_to_field(&[pair.goal]),
                     optimal_length: pair.optimal,
-                    reached: o.reached,
+                    reached: o.reached(),
                     end: o.end.as_str().into(),
                     steps: o.steps,
                     distance: o.distance,
