@@ -269,7 +269,6 @@ pub enum Spread {
 pub struct ClassPrediction {
     /// The composite labelled with the served model's rule.
     pub classes: ClassMap,
-    pub composite: RgbImage,
     pub variance: Option<Vec<f32>>,
     pub timings: Timings,
 }
@@ -323,7 +322,6 @@ pub async fn predict_classes(
     };
     Ok(ClassPrediction {
         classes: classify(engine, &out.composite),
-        composite: out.composite,
         variance,
         timings,
     })
