@@ -91,12 +91,11 @@ fn validator() -> PathBuf {
     .clone()
 }
 
-fn validate(files: &[PathBuf]) -> std::process::Output {
-    Command::new(validator())
-        .args(["--kubernetes-version", KUBERNETES, "--strict", "--no-warn"])
-        .args(files)
-        .output()
-        .expect("kubernetes-validate runs")
+fn validate(files: &[PathBuf]) -> Command {
+    let mut cmd = Command::new(validator());
+    cmd.args(["--kubernetes-version", KUBERNETES, "--strict", "--no-warn"])
+        .args(files);
+    cmd
 }
 
 #[test]
@@ -113,13 +112,7 @@ fn every_manifest_validates_strictly_against_the_pinned_kubernetes() {
             "Service"
         ]
     );
-    let out = validate(&files);
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "kubernetes-validate failed:\n{text}");
+    let text = common::venv::run(&mut validate(&files), "kubernetes-validate");
     for file in &files {
         let name = file.file_name().unwrap().to_string_lossy();
         assert!(
@@ -138,7 +131,7 @@ fn the_validator_refuses_a_misspelt_field() {
     assert!(text.contains("  selector:"), "service.yaml changed shape");
     let bad = dir.path().join("service.yaml");
     std::fs::write(&bad, text.replacen("  selector:", "  selectr:", 1)).expect("write");
-    let out = validate(&[bad]);
+    let out = validate(&[bad]).output().expect("kubernetes-validate runs");
     assert!(
         !out.status.success(),
         "a Service with `selectr` passed:\n{}",
