@@ -37,6 +37,18 @@ async fn queued_work_of_a_client_that_hangs_up_is_withdrawn_and_others_are_unaff
     let base = server.url();
     let addr = server.addr;
     let map = png(&floor_map().to_rgb());
+    let inpaint = || async {
+        reqwest::Client::new()
+            .post(format!("{base}/v1/inpaint?fov_rings=2"))
+            .header("content-type", "image/png")
+            .body(map.clone())
+            .timeout(Duration::from_secs(30))
+            .send()
+            .await
+            .expect("the staying client is answered")
+    };
+    // What the staying client gets from the idle server, before anyone hangs up.
+    let idle = inpaint().await.bytes().await.unwrap();
     let before = dropped_total(&base).await;
 
     let head = format!(
@@ -58,29 +70,12 @@ async fn queued_work_of_a_client_that_hangs_up_is_withdrawn_and_others_are_unaff
     // A client that stays: its answer is the one it would get on an idle server, and it does
     // not wait for the quitters' work.
     let t0 = Instant::now();
-    let staying = reqwest::Client::new()
-        .post(format!("{base}/v1/inpaint?fov_rings=2"))
-        .header("content-type", "image/png")
-        .body(map.clone())
-        .timeout(Duration::from_secs(30))
-        .send()
-        .await
-        .expect("the staying client is answered");
+    let staying = inpaint().await;
     let waited = t0.elapsed();
     assert_eq!(staying.status(), 200);
     let answer = staying.bytes().await.unwrap();
-    let again = reqwest::Client::new()
-        .post(format!("{base}/v1/inpaint?fov_rings=2"))
-        .header("content-type", "image/png")
-        .body(map.clone())
-        .send()
-        .await
-        .unwrap()
-        .bytes()
-        .await
-        .unwrap();
     assert_eq!(
-        answer, again,
+        answer, idle,
         "the answer changed with the quitters' traffic"
     );
 
