@@ -6,14 +6,6 @@ mod common;
 use common::*;
 use std::time::Duration;
 
-async fn start(mut cfg: mapmae::server::ServerConfig) -> mapmae::server::Spawned {
-    cfg.port = 0;
-    tokio::time::timeout(Duration::from_secs(60), mapmae::server::spawn(cfg))
-        .await
-        .expect("bound in time")
-        .expect("server starts")
-}
-
 fn client() -> reqwest::Client {
     // No connection reuse: every request is its own connection, so limits are tested as
     // global, not per connection.
@@ -29,7 +21,7 @@ async fn excess_load_gets_429_every_admitted_request_is_answered_and_nothing_is_
     cfg.max_concurrent = 3;
     cfg.queue_depth = 2;
     cfg.max_batch = 2;
-    let server = start(cfg).await;
+    let server = spawn_server(cfg).await;
     let base = server.url();
     let body = png(&floor_map().to_rgb());
     let c = client();
@@ -98,7 +90,7 @@ async fn excess_load_gets_429_every_admitted_request_is_answered_and_nothing_is_
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn graceful_shutdown_finishes_in_flight_requests() {
-    let server = start(config()).await;
+    let server = spawn_server(config()).await;
     let base = server.url();
     let body = png(&floor_map().to_rgb());
     let c = client();
