@@ -223,11 +223,12 @@ pub async fn explore(State(st): State<SharedState>, body: Body) -> Response {
                 .unwrap_or(defaults.variance_quantile),
             ..defaults
         };
+        let explored = km.known().to_vec();
         let mut state = ExploreState {
-            known: km.classes.clone(),
-            explored: km.known().to_vec(),
+            known: km.classes,
+            explored,
             robots,
-            prev_centres: req.prev_centres.clone(),
+            prev_centres: req.prev_centres,
             phase: req.phase,
             variance: None,
         };
@@ -243,7 +244,7 @@ pub async fn explore(State(st): State<SharedState>, body: Body) -> Response {
             (None, Timings::default())
         };
         let d = explore_step(&state, &params)?;
-        let known = km.known();
+        let known = &state.explored;
         let explored = known.iter().filter(|&&k| k).count() as f64 / known.len().max(1) as f64;
         let resp = ExploreResponse {
             targets: d.targets.iter().map(|&c| frame.to_request(c)).collect(),
