@@ -10,7 +10,8 @@ use utoipa::ToSchema;
 pub enum ErrorKind {
     /// The body is not JSON, or an image or base64 field does not decode.
     BadRequest,
-    /// The body is over the payload limit.
+    /// The body is over the payload limit (413), or the request line and headers over the
+    /// header limit (431).
     PayloadTooLarge,
     /// The content type is not one the endpoint takes.
     UnsupportedMediaType,
@@ -28,7 +29,8 @@ pub enum ErrorKind {
     Overloaded,
     /// Warming up or shutting down.
     NotReady,
-    /// The request did not finish within the deadline.
+    /// The request did not finish within the deadline (504), or its body did not arrive in
+    /// time (408).
     Timeout,
     /// The service failed; the details are logged, not returned.
     Internal,
