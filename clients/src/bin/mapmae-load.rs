@@ -5,6 +5,7 @@
 //! ```text
 //! cargo run --release -p mapmae-clients --bin mapmae-load -- --agents 64 --duration 20s
 //! cargo run --release -p mapmae-clients --bin mapmae-load -- --endpoint inpaint-png --scenario fov --rate 200
+//! bench/soak.sh 10m 1000   # a soak: the same run, plus the server's memory (--soak-pid)
 //! ```
 
 use std::path::PathBuf;
@@ -85,6 +86,22 @@ struct Args {
     /// No status lines on stderr.
     #[arg(long)]
     quiet: bool,
+    /// Soak: also sample this local server process's resident memory during the run, and fail
+    /// when it grows past --max-rss-growth after the warm-up.
+    #[arg(long)]
+    soak_pid: Option<u32>,
+    /// Soak: time before the first memory window.
+    #[arg(long, default_value = "60s", value_parser = load::parse_duration)]
+    warm_up: Duration,
+    /// Soak: length of the memory windows (after warm-up, and at the end) whose medians are compared.
+    #[arg(long, default_value = "60s", value_parser = load::parse_duration)]
+    rss_window: Duration,
+    /// Soak: memory sampling period.
+    #[arg(long, default_value = "2s", value_parser = load::parse_duration)]
+    rss_every: Duration,
+    /// Soak: largest accepted memory growth after warm-up, in percent.
+    #[arg(long, default_value_t = 5.0)]
+    max_rss_growth: f64,
 }
 
 impl Args {
@@ -142,19 +159,38 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let report = match rt.block_on(load::run(&cfg)) {
-        Ok(r) => r,
+    let outcome = match args.soak_pid {
+        Some(pid) => {
+            let soak = load::SoakConfig {
+                pid,
+                warm_up: args.warm_up,
+                window: args.rss_window,
+                every: args.rss_every,
+                max_growth_pct: args.max_rss_growth,
+            };
+            rt.block_on(load::soak(&cfg, &soak)).map(|r| {
+                let json = serde_json::to_string_pretty(&r);
+                (r.markdown(), r.load.sample_failures.clone(), json, r.passed)
+            })
+        }
+        None => rt.block_on(load::run(&cfg)).map(|r| {
+            let json = serde_json::to_string_pretty(&r);
+            (r.markdown(), r.sample_failures.clone(), json, r.passed)
+        }),
+    };
+    let (markdown, sample_failures, json, passed) = match outcome {
+        Ok(o) => o,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(2);
         }
     };
-    println!("{}", report.markdown());
-    for f in &report.sample_failures {
+    println!("{markdown}");
+    for f in &sample_failures {
         eprintln!("failure: {f}");
     }
     if let Some(path) = &args.json {
-        let text = match serde_json::to_string_pretty(&report) {
+        let text = match json {
             Ok(t) => t,
             Err(e) => {
                 eprintln!("error: cannot serialise the report: {e}");
@@ -166,7 +202,7 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     }
-    if report.passed {
+    if passed {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE

@@ -13,6 +13,7 @@ pub mod agent;
 mod config;
 mod maps;
 mod run;
+pub mod soak;
 pub mod stats;
 pub mod verify;
 
@@ -20,6 +21,7 @@ pub use agent::Scenario;
 pub use config::{parse_duration, Endpoint, LoadConfig, MapSource, MAX_AGENTS};
 pub use maps::load_maps;
 pub use run::run;
+pub use soak::{soak, SoakConfig, SoakReport};
 pub use stats::{EndpointReport, LoadReport, Percentiles, RunSettings, Tally};
 
 use crate::api::ClientError;
