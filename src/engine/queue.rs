@@ -9,21 +9,30 @@ use tokio::sync::oneshot;
 /// Sizing of the engine; every field has a CLI flag in the server.
 #[derive(Debug, Clone)]
 pub struct EngineConfig {
-    /// Worker threads sharing the one loaded model (1 is right on a small CPU: a forward
-    /// already uses all cores).
+    /// Worker threads sharing the one loaded model: how many forwards run at once.
     pub workers: usize,
+    /// Threads each worker's forward may use: its own rayon pool, so workers never compete
+    /// for one pool's queue. [`Layout::choose`](super::Layout::choose) picks workers x threads
+    /// by model size.
+    pub threads: usize,
     /// Most samples (maps) in one forward.
     pub max_batch: usize,
     /// Most jobs waiting in the queue; one more is refused with `Overloaded`.
     pub queue_depth: usize,
+    /// Most a job waits, from its arrival, for others to join its batch while a worker is
+    /// idle; zero takes whatever is queued at once. It only matters at low load: under load
+    /// jobs pile up behind busy workers and batches fill by themselves.
+    pub batch_wait: Duration,
 }
 
 impl Default for EngineConfig {
     fn default() -> Self {
         EngineConfig {
             workers: 1,
+            threads: 1,
             max_batch: 16,
             queue_depth: 256,
+            batch_wait: Duration::ZERO,
         }
     }
 }
@@ -83,8 +92,10 @@ impl Engine {
     pub fn start(predictor: Arc<dyn MapPredictor>, cfg: EngineConfig) -> Engine {
         let cfg = EngineConfig {
             workers: cfg.workers.max(1),
+            threads: cfg.threads.max(1),
             max_batch: cfg.max_batch.max(1),
             queue_depth: cfg.queue_depth.max(1),
+            batch_wait: cfg.batch_wait,
         };
         let inner = Arc::new(Inner {
             predictor,
@@ -183,7 +194,9 @@ impl Engine {
             });
             metrics::gauge!("mapmae_queue_size").increment(1.0);
         }
-        self.inner.wake.notify_one();
+        // Every worker re-checks: an idle one may take the job, and one holding a batch open
+        // for `batch_wait` may now have enough to start.
+        self.inner.wake.notify_all();
         rx.await.map_err(|_| EngineError::Internal)?
     }
 
@@ -205,38 +218,83 @@ impl Engine {
 }
 
 /// Takes the next batch: whole jobs in FIFO order while their samples fit `max_batch`,
-/// skipping (and counting) jobs whose caller is gone. None once closed and drained.
+/// skipping (and counting) jobs whose caller is gone. While the batch is not full it stays
+/// open until its oldest job has waited `batch_wait`. None once closed and drained.
 fn next_batch(inner: &Inner) -> Option<Vec<Entry>> {
     let mut st = inner.state.lock().unwrap_or_else(|p| p.into_inner());
     loop {
-        let mut batch: Vec<Entry> = Vec::new();
-        let mut samples = 0;
-        while let Some(front) = st.queue.front() {
-            if front.tx.is_closed() {
-                st.queue.pop_front();
-                metrics::gauge!("mapmae_queue_size").decrement(1.0);
-                metrics::counter!("mapmae_engine_dropped_total").increment(1);
-                continue;
+        drop_withdrawn(&mut st.queue);
+        let Some(oldest) = st.queue.front().map(|e| e.enqueued) else {
+            if st.closed {
+                return None;
             }
-            if !batch.is_empty() && samples + front.inputs.len() > inner.cfg.max_batch {
-                break;
-            }
-            let e = st.queue.pop_front().expect("front exists");
-            metrics::gauge!("mapmae_queue_size").decrement(1.0);
-            samples += e.inputs.len();
-            batch.push(e);
+            st = inner.wake.wait(st).unwrap_or_else(|p| p.into_inner());
+            continue;
+        };
+        let deadline = oldest + inner.cfg.batch_wait;
+        let now = Instant::now();
+        if st.closed || now >= deadline || queued_samples(&st.queue) >= inner.cfg.max_batch {
+            return Some(take_batch(&mut st.queue, inner.cfg.max_batch));
         }
-        if !batch.is_empty() {
-            return Some(batch);
+        st = inner
+            .wake
+            .wait_timeout(st, deadline - now)
+            .unwrap_or_else(|p| p.into_inner())
+            .0;
+    }
+}
+
+/// Removes queued jobs whose caller went away, so they cost no forward.
+fn drop_withdrawn(queue: &mut VecDeque<Entry>) {
+    let before = queue.len();
+    queue.retain(|e| !e.tx.is_closed());
+    let dropped = before - queue.len();
+    if dropped > 0 {
+        metrics::gauge!("mapmae_queue_size").decrement(dropped as f64);
+        metrics::counter!("mapmae_engine_dropped_total").increment(dropped as u64);
+    }
+}
+
+fn queued_samples(queue: &VecDeque<Entry>) -> usize {
+    queue.iter().map(|e| e.inputs.len()).sum()
+}
+
+/// Whole jobs from the front while their samples fit `max_batch` (a first job always fits:
+/// `submit` refuses larger ones).
+fn take_batch(queue: &mut VecDeque<Entry>, max_batch: usize) -> Vec<Entry> {
+    let mut batch: Vec<Entry> = Vec::new();
+    let mut samples = 0;
+    while let Some(front) = queue.front() {
+        if !batch.is_empty() && samples + front.inputs.len() > max_batch {
+            break;
         }
-        if st.closed {
-            return None;
+        let e = queue.pop_front().expect("front exists");
+        metrics::gauge!("mapmae_queue_size").decrement(1.0);
+        samples += e.inputs.len();
+        batch.push(e);
+    }
+    batch
+}
+
+/// The worker's own pool of `threads` threads, so the parallel parts of its forwards stay on
+/// threads no other worker uses. (Not `use_current_thread`: that leaks the pool, and an engine
+/// stopped in a test must take its threads with it.)
+fn worker_pool(threads: usize) -> Option<rayon::ThreadPool> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("mapmae-forward-{i}"))
+        .build();
+    match pool {
+        Ok(p) => Some(p),
+        Err(e) => {
+            tracing::warn!(error = %e, "no per-worker thread pool; forwards use the global one");
+            None
         }
-        st = inner.wake.wait(st).unwrap_or_else(|p| p.into_inner());
     }
 }
 
 fn worker(inner: Arc<Inner>) {
+    let pool = worker_pool(inner.cfg.threads);
     while let Some(mut batch) = next_batch(&inner) {
         let started = Instant::now();
         let counts: Vec<usize> = batch.iter().map(|e| e.inputs.len()).collect();
@@ -245,8 +303,11 @@ fn worker(inner: Arc<Inner>) {
             .flat_map(|e| std::mem::take(&mut e.inputs))
             .collect();
         let samples = inputs.len();
-        let result =
-            std::panic::catch_unwind(AssertUnwindSafe(|| inner.predictor.predict(&inputs)));
+        let forward = || inner.predictor.predict(&inputs);
+        let result = std::panic::catch_unwind(AssertUnwindSafe(|| match &pool {
+            Some(p) => p.install(forward),
+            None => forward(),
+        }));
         let inference_time = started.elapsed();
         metrics::histogram!("mapmae_batch_size").record(samples as f64);
         metrics::histogram!("mapmae_inference_duration_seconds")
@@ -294,6 +355,8 @@ mod tests {
         delay: Duration,
         batches: Mutex<Vec<usize>>,
         calls: AtomicUsize,
+        /// The size of the rayon pool each forward ran in.
+        pools: Mutex<Vec<usize>>,
     }
 
     impl MapPredictor for Slow {
@@ -312,6 +375,10 @@ mod tests {
         fn predict(&self, batch: &[PredictInput]) -> Result<Vec<Vec<f32>>, PredictError> {
             self.calls.fetch_add(1, Ordering::SeqCst);
             self.batches.lock().unwrap().push(batch.len());
+            self.pools
+                .lock()
+                .unwrap()
+                .push(rayon::current_num_threads());
             std::thread::sleep(self.delay);
             if batch.iter().any(|b| b.pixels[0] < 0.0) {
                 panic!("marked input");
@@ -333,6 +400,7 @@ mod tests {
             delay: Duration::from_millis(ms),
             batches: Mutex::new(vec![]),
             calls: AtomicUsize::new(0),
+            pools: Mutex::new(vec![]),
         })
     }
 
@@ -345,6 +413,7 @@ mod tests {
                 workers: 1,
                 max_batch: 8,
                 queue_depth: 100,
+                ..EngineConfig::default()
             },
         );
         let mut handles = Vec::new();
@@ -381,6 +450,7 @@ mod tests {
                 workers: 1,
                 max_batch: 1,
                 queue_depth: 2,
+                ..EngineConfig::default()
             },
         );
         let mut handles = Vec::new();
@@ -414,6 +484,7 @@ mod tests {
                 workers: 1,
                 max_batch: 1,
                 queue_depth: 10,
+                ..EngineConfig::default()
             },
         );
         let e = engine.clone();
@@ -453,6 +524,7 @@ mod tests {
                 workers: 1,
                 max_batch: 1,
                 queue_depth: 10,
+                ..EngineConfig::default()
             },
         );
         let mut handles = Vec::new();
@@ -487,6 +559,7 @@ mod tests {
                 workers: 1,
                 max_batch: 4,
                 queue_depth: 10,
+                ..EngineConfig::default()
             },
         );
         let r = engine
@@ -501,5 +574,111 @@ mod tests {
                 .await,
             Err(EngineError::TooLarge { samples: 5, max: 4 })
         ));
+    }
+
+    fn waiting(wait_ms: u64, max_batch: usize) -> EngineConfig {
+        EngineConfig {
+            max_batch,
+            queue_depth: 100,
+            batch_wait: Duration::from_millis(wait_ms),
+            ..EngineConfig::default()
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_lone_job_is_held_for_the_batch_wait_and_no_longer() {
+        let p = slow(1);
+        let engine = Engine::start(p.clone(), waiting(80, 8));
+        for _ in 0..3 {
+            let t = Instant::now();
+            let r = engine.submit(vec![input(1.0)]).await.unwrap();
+            let total = t.elapsed();
+            assert_eq!(r.batch_samples, 1);
+            assert!(
+                r.queue_time >= Duration::from_millis(75),
+                "not held for the wait: {:?}",
+                r.queue_time
+            );
+            assert!(
+                total < Duration::from_millis(80 + 120),
+                "held past the wait: {total:?}"
+            );
+        }
+        let engine = Engine::start(p, waiting(0, 8));
+        let r = engine.submit(vec![input(1.0)]).await.unwrap();
+        assert!(
+            r.queue_time < Duration::from_millis(40),
+            "a zero wait still held the job {:?}",
+            r.queue_time
+        );
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn jobs_arriving_within_the_wait_share_one_forward() {
+        let p = slow(1);
+        let engine = Engine::start(p.clone(), waiting(300, 8));
+        let mut handles = Vec::new();
+        for i in 0..3 {
+            let e = engine.clone();
+            handles.push(tokio::spawn(async move {
+                e.submit(vec![input(i as f32)]).await
+            }));
+            tokio::time::sleep(Duration::from_millis(30)).await;
+        }
+        for (i, h) in handles.into_iter().enumerate() {
+            let r = h.await.unwrap().unwrap();
+            assert_eq!(
+                r.batch_samples, 3,
+                "job {i} ran in a forward of {}",
+                r.batch_samples
+            );
+            assert_eq!(r.outputs, vec![vec![i as f32; 12]]);
+        }
+        assert_eq!(*p.batches.lock().unwrap(), vec![3]);
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_full_batch_starts_without_waiting() {
+        let p = slow(1);
+        let engine = Engine::start(p.clone(), waiting(5_000, 4));
+        let t = Instant::now();
+        let r = engine
+            .submit((0..4).map(|i| input(i as f32)).collect())
+            .await
+            .unwrap();
+        assert_eq!(r.batch_samples, 4);
+        assert!(
+            t.elapsed() < Duration::from_millis(1_000),
+            "{:?}",
+            t.elapsed()
+        );
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn workers_run_forwards_side_by_side_each_in_its_own_pool() {
+        let p = slow(150);
+        let engine = Engine::start(
+            p.clone(),
+            EngineConfig {
+                workers: 2,
+                threads: 3,
+                max_batch: 1,
+                queue_depth: 10,
+                ..EngineConfig::default()
+            },
+        );
+        let t = Instant::now();
+        let (a, b) = tokio::join!(
+            engine.submit(vec![input(1.0)]),
+            engine.submit(vec![input(2.0)])
+        );
+        let elapsed = t.elapsed();
+        assert_eq!(a.unwrap().outputs[0][0], 1.0);
+        assert_eq!(b.unwrap().outputs[0][0], 2.0);
+        assert!(
+            elapsed < Duration::from_millis(290),
+            "two 150 ms forwards took {elapsed:?}: not side by side"
+        );
+        assert_eq!(*p.pools.lock().unwrap(), vec![3, 3]);
     }
 }

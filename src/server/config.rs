@@ -24,13 +24,23 @@ pub struct ServerConfig {
     /// facebook/vit-mae-large. Default: the embedded model in weights/.
     #[arg(long, env = "MAPMAE_MODEL")]
     pub model: Option<String>,
-    /// Inference worker threads sharing the model. 1 suits a CPU, where one forward already
-    /// uses every core.
-    #[arg(long, env = "MAPMAE_WORKERS", default_value_t = 1)]
+    /// Inference workers sharing the model: how many forwards run at once. 0 (the default)
+    /// picks by model size: one single-threaded worker per core below 20 M parameters (the
+    /// default maps model, the baselines), one worker over every core above (ViT-B, ViT-L).
+    #[arg(long, env = "MAPMAE_WORKERS", default_value_t = 0)]
     pub workers: usize,
+    /// Threads each worker's forward uses (its own pool). 0 (the default) fills the cores:
+    /// cores / workers.
+    #[arg(long, env = "MAPMAE_THREADS", default_value_t = 0)]
+    pub threads: usize,
     /// Most maps (samples) in one forward.
     #[arg(long, env = "MAPMAE_MAX_BATCH", default_value_t = 16)]
     pub max_batch: usize,
+    /// Most milliseconds a request waits, while a worker is idle, for others to share its
+    /// forward; 0 starts at once. Under load batches fill by themselves behind busy workers,
+    /// so this only trades a lone request's latency for batching at low load.
+    #[arg(long, env = "MAPMAE_BATCH_WAIT_MS", default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1000))]
+    pub batch_wait_ms: u64,
     /// Most requests in flight (decoding, queued or computing); one more gets 429 at once.
     #[arg(long, env = "MAPMAE_MAX_CONCURRENT", default_value_t = 128)]
     pub max_concurrent: usize,

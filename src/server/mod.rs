@@ -37,7 +37,7 @@ pub use config::{ApiKey, ServerConfig};
 pub use error::ApiError;
 pub use state::{AppState, ModelInfo, SharedState};
 
-use crate::engine::{Engine, EngineConfig};
+use crate::engine::{Engine, EngineConfig, Layout};
 use crate::mapio::DecodeLimits;
 use crate::model::{Mae, ModelError};
 use crate::predictor::{Baseline, BaselineKind, MaePredictor, MapPredictor};
@@ -212,12 +212,25 @@ pub fn build_state(
     predictor: Arc<dyn MapPredictor>,
     model: ModelInfo,
 ) -> SharedState {
+    let layout = Layout::choose(
+        model.parameters,
+        Layout::available_cores(),
+        (config.workers > 0).then_some(config.workers),
+        (config.threads > 0).then_some(config.threads),
+    );
+    tracing::info!(
+        workers = layout.workers,
+        threads = layout.threads,
+        "inference layout"
+    );
     let engine = Engine::start(
         predictor,
         EngineConfig {
-            workers: config.workers,
+            workers: layout.workers,
+            threads: layout.threads,
             max_batch: config.max_batch,
             queue_depth: config.queue_depth,
+            batch_wait: Duration::from_millis(config.batch_wait_ms),
         },
     );
     Arc::new(AppState {

@@ -39,7 +39,7 @@ pub async fn info(State(st): State<SharedState>) -> Json<Info> {
         version: env!("CARGO_PKG_VERSION").into(),
         model: st.model.clone(),
         limits: Limits {
-            workers: c.workers,
+            workers: st.engine.config().workers,
             max_batch: c.max_batch,
             max_concurrent: c.max_concurrent,
             queue_depth: c.queue_depth,

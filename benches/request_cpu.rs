@@ -1,0 +1,169 @@
+//! The per-request CPU a bare-PNG `/v1/inpaint?fov_rings=2` costs outside the forward: every
+//! stage of the handler timed on its own, and the whole request through the real router with
+//! a predictor that does no work, so what is left is the service's own overhead (decode, masks,
+//! framing, stitching, paste-back, labels, PNG encode, the engine hand-off, axum).
+//!
+//! `cargo bench --bench request_cpu -- [--map PNG] [--runs N]` prints the median and the 10th
+//! and 90th percentiles of N runs (default 400) per stage, in microseconds.
+
+use axum::body::Body;
+use axum::http::Request;
+use mapmae::mapio::{
+    self, composite, decode_map, encode, unframe, DecodeLimits, MaskSpec, Modality,
+    ModalityOptions, PrepareOptions,
+};
+use mapmae::model::imaging::unit_chw_to_rgb;
+use mapmae::predictor::{MapPredictor, PredictError, PredictInput};
+use mapmae::server::{build_state, load_predictor, router, ServerConfig};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tower::ServiceExt;
+
+fn arg(args: &[String], name: &str) -> Option<String> {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1).cloned())
+}
+
+/// Hands its input pixels back unchanged: a forward that costs nothing, so the router's time
+/// is all overhead.
+struct Echo;
+
+impl MapPredictor for Echo {
+    fn id(&self) -> &str {
+        "echo"
+    }
+    fn image_size(&self) -> usize {
+        mapmae::grid::MAP_SIZE
+    }
+    fn patch_size(&self) -> usize {
+        mapmae::grid::PATCH
+    }
+    fn is_learned(&self) -> bool {
+        false
+    }
+    fn predict(&self, batch: &[PredictInput]) -> Result<Vec<Vec<f32>>, PredictError> {
+        Ok(batch.iter().map(|b| b.pixels.clone()).collect())
+    }
+}
+
+fn time<T>(runs: usize, mut f: impl FnMut() -> T) -> [Duration; 3] {
+    let mut t: Vec<Duration> = (0..runs)
+        .map(|_| {
+            let s = Instant::now();
+            std::hint::black_box(f());
+            s.elapsed()
+        })
+        .collect();
+    t.sort();
+    [t[runs / 10], t[runs / 2], t[runs * 9 / 10]]
+}
+
+fn row(name: &str, t: [Duration; 3]) {
+    let us = |d: Duration| d.as_secs_f64() * 1e6;
+    println!(
+        "| {name} | {:.0} | {:.0} | {:.0} |",
+        us(t[1]),
+        us(t[0]),
+        us(t[2])
+    );
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let map = arg(&args, "--map").unwrap_or_else(|| {
+        concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/maps/smoke_map.png").into()
+    });
+    let runs: usize = arg(&args, "--runs")
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(400)
+        .max(10);
+    let bytes = std::fs::read(&map)?;
+    let limits = DecodeLimits::default();
+    let spec = MaskSpec::FovRings { rings: 2 };
+    let opts = PrepareOptions::default();
+    let side = mapmae::grid::MAP_SIZE;
+
+    println!("map {map}, {runs} runs");
+    println!("| stage | median us | p10 us | p90 us |");
+    println!("|---|---|---|---|");
+    let modality = ModalityOptions::default();
+    let decode = || decode_map(&bytes, Modality::Occupancy, &modality, &limits).unwrap();
+    row("decode PNG + classes", time(runs, decode));
+    let decoded = decode();
+    row(
+        "mask + frame (prepare)",
+        time(runs, || mapio::prepare(&decoded.input, &spec, &opts).unwrap()),
+    );
+    let prepared = mapio::prepare(&decoded.input, &spec, &opts)?;
+    let tile = &prepared.framed.tiles[0];
+    let unit: Vec<f32> = {
+        let hw = side * side;
+        let mut out = vec![0f32; 3 * hw];
+        for (i, p) in tile.rgb.pixels().enumerate() {
+            for c in 0..3 {
+                out[c * hw + i] = p.0[c] as f32 / 255.0;
+            }
+        }
+        out
+    };
+    row(
+        "prediction to RGB8",
+        time(runs, || unit_chw_to_rgb(&unit, side, side)),
+    );
+    let pred = unit_chw_to_rgb(&unit, side, side);
+    let framing = &prepared.framed.framing;
+    row(
+        "unframe",
+        time(runs, || unframe(framing, std::slice::from_ref(&pred)).unwrap()),
+    );
+    let stitched = unframe(framing, std::slice::from_ref(&pred))?;
+    let known = &prepared.input.known;
+    row(
+        "paste-back (composite)",
+        time(runs, || composite(&prepared.input.rgb, known, &stitched).unwrap()),
+    );
+    let comp = composite(&prepared.input.rgb, known, &stitched)?;
+    let labels = mapmae::labels::LabelRule::NEAREST;
+    row(
+        "labels (classify + to RGB)",
+        time(runs, || labels.classify(&comp).to_rgb()),
+    );
+    row(
+        "PNG encode",
+        time(runs, || encode::encode_png_rgb(&comp).unwrap()),
+    );
+
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    let (_, info) = load_predictor(Some("nearest"))?;
+    let state = build_state(ServerConfig::for_model("echo"), Arc::new(Echo), info);
+    let app = router(state);
+    let request = || {
+        Request::post("/v1/inpaint?fov_rings=2")
+            .header("content-type", "image/png")
+            .body(Body::from(bytes.clone()))
+            .unwrap()
+    };
+    let whole = rt.block_on(async {
+        let once = |app: axum::Router| async move {
+            let r = app.oneshot(request()).await.unwrap();
+            assert!(r.status().is_success(), "{}", r.status());
+            axum::body::to_bytes(r.into_body(), usize::MAX).await.unwrap()
+        };
+        once(app.clone()).await;
+        let mut t = Vec::with_capacity(runs);
+        for _ in 0..runs {
+            let s = Instant::now();
+            std::hint::black_box(once(app.clone()).await);
+            t.push(s.elapsed());
+        }
+        t.sort();
+        [t[runs / 10], t[runs / 2], t[runs * 9 / 10]]
+    });
+    row("whole request, no-op forward (router)", whole);
+    Ok(())
+}
