@@ -156,8 +156,18 @@ async fn explore_targets_are_distinct_for_every_algorithm() {
         let (_, v2) = post(&app, "/v1/plan/explore", body).await;
         assert_eq!(v["targets"], v2["targets"], "{algo} is not deterministic");
         if algo == "kmeans_u2" {
-            assert!(v["variance_threshold"].as_f64().is_some());
+            // The default reading weights unexplored cells and thresholds nothing.
+            assert!(v["variance_threshold"].is_null(), "{v}");
         }
+    }
+    // The readings that add explored cells above a variance threshold report it.
+    for rule in ["non_zero", "quantile"] {
+        let body = json!({"map": {"image": b64(&map)}, "robots": [{"x": 30, "y": 30}, {"x": 50, "y": 100}],
+                          "algorithm": "kmeans_u2", "u2_rule": rule, "uncertainty": {"n": 3}});
+        let (s, v) = post(&app, "/v1/plan/explore", body).await;
+        assert_eq!(s, StatusCode::OK, "{rule}: {v}");
+        let t = v["variance_threshold"].as_f64().unwrap();
+        assert_eq!(t == 0.0, rule == "non_zero", "{rule}: {t}");
     }
 }
 
@@ -192,6 +202,14 @@ async fn explore_bad_requests_are_422_with_a_message() {
         (
             "footprint too large",
             json!({"map": {"image": map}, "robots": [{"x": 40, "y": 50}], "algorithm": "kmeans_u", "footprint": 1000}),
+        ),
+        (
+            "unknown u2 rule",
+            json!({"map": {"image": map}, "robots": [{"x": 40, "y": 50}], "algorithm": "kmeans_u2", "u2_rule": "entropy?"}),
+        ),
+        (
+            "unknown motion",
+            json!({"map": {"image": map}, "robots": [{"x": 40, "y": 50}], "algorithm": "kmeans_u", "motion": "swim"}),
         ),
         (
             "bad quantile",
@@ -230,4 +248,127 @@ async fn a_walled_off_goal_is_no_path_not_a_validation_error() {
                       "prediction": false});
     let (s, v) = post(&app, "/v1/plan/navigate", body).await;
     assert_eq!(s, StatusCode::OK, "{v}");
+}
+
+#[tokio::test]
+async fn navigate_horizons_bound_the_predictive_step_and_bad_ones_are_422() {
+    let (app, _) = app_with(mapmae::server::ServerConfig::for_model("nearest")).await;
+    let truth = floor_map();
+    // Observed: every column left of x = 120, so a cell's distance to what is observed is
+    // x - 119 and k rings reach x = 119 + 16 k.
+    let map = b64(&partial_png(&truth, 120));
+    let step = |horizon: Value| {
+        json!({"map": {"image": map}, "robot": {"x": 40, "y": 40}, "goal": {"x": 180, "y": 180},
+               "max_step": 2000, "horizon": horizon})
+    };
+    let mut reach = vec![];
+    for (horizon, bound) in [
+        (json!({"fov_rings": 1}), Some(135)),
+        (json!({"fov_rings": 2}), Some(151)),
+        (json!({"fov_rings": 3}), Some(167)),
+        (json!("all"), None),
+    ] {
+        let (s, v) = post(&app, "/v1/plan/navigate", step(horizon.clone())).await;
+        assert_eq!(s, StatusCode::OK, "{horizon}: {v}");
+        let wi = v["waypoint_index"].as_u64().unwrap() as usize;
+        let path = v["path"].as_array().unwrap();
+        if let Some(b) = bound {
+            for c in &path[..=wi] {
+                assert!(
+                    c["x"].as_u64().unwrap() <= b,
+                    "{horizon}: {c} beyond the horizon"
+                );
+            }
+            if v["limit"] == "frontier" {
+                // Every path cell is passable, so predicted free: only the horizon stops it.
+                let next = &path[wi + 1];
+                assert!(
+                    next["x"].as_u64().unwrap() > b,
+                    "{horizon}: stopped before {next}"
+                );
+            }
+        }
+        reach.push(wi);
+    }
+    // One plan (on the whole prediction) cut at ever wider horizons.
+    assert!(reach.windows(2).all(|w| w[0] <= w[1]), "{reach:?}");
+    for bad in [
+        json!({"fov_rings": 0}),
+        json!({"fov_rings": 4}),
+        json!({"fov_rings": 300}),
+        json!("some"),
+        json!({"fov_rings": 1, "extra": 2}),
+    ] {
+        let (s, v) = post(&app, "/v1/plan/navigate", step(bad.clone())).await;
+        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{bad}: {v}");
+        assert_eq!(v["error_type"], "validation", "{bad}");
+    }
+}
+
+#[tokio::test]
+async fn explore_grid_coordinates_flip_centres_as_well_as_targets() {
+    let app = app().await;
+    let map = b64(&partial_png(&floor_map(), 80));
+    let robots = [(30usize, 30usize), (50, 100), (40, 180)];
+    let body = |coords: &str, prev: Value| {
+        let flip = |y: usize| if coords == "grid" { 223 - y } else { y };
+        let rs: Vec<Value> = robots
+            .iter()
+            .map(|&(x, y)| json!({"x": x, "y": flip(y)}))
+            .collect();
+        json!({"map": {"image": map}, "robots": rs, "algorithm": "kmeans_u", "seed": 3,
+               "coords": coords, "prev_centres": prev, "predict": false})
+    };
+    let (s, image) = post(&app, "/v1/plan/explore", body("image", json!([]))).await;
+    assert_eq!(s, StatusCode::OK, "{image}");
+    let (s, grid) = post(&app, "/v1/plan/explore", body("grid", json!([]))).await;
+    assert_eq!(s, StatusCode::OK, "{grid}");
+    let ys = |v: &Value, key: &str| -> Vec<f64> {
+        v[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["y"].as_f64().unwrap())
+            .collect()
+    };
+    for key in ["targets", "centres"] {
+        let (a, b) = (ys(&image, key), ys(&grid, key));
+        assert_eq!(a.len(), b.len());
+        for (ia, gb) in a.iter().zip(&b) {
+            assert!(
+                (223.0 - ia - gb).abs() < 1e-9,
+                "{key}: image {a:?} grid {b:?}"
+            );
+        }
+    }
+    // Each frame's centres sent back in its own frame give the same stability verdict.
+    let (_, image2) = post(
+        &app,
+        "/v1/plan/explore",
+        body("image", image["centres"].clone()),
+    )
+    .await;
+    let (_, grid2) = post(
+        &app,
+        "/v1/plan/explore",
+        body("grid", grid["centres"].clone()),
+    )
+    .await;
+    assert_eq!(image2["centre_shift"], json!(0.0), "{image2}");
+    assert_eq!(grid2["centre_shift"], image2["centre_shift"], "{grid2}");
+    assert_eq!(grid2["stabilised"], json!(true));
+}
+
+#[tokio::test]
+async fn aerial_robots_may_hover_over_walls_ground_robots_may_not() {
+    let app = app().await;
+    let map = b64(&partial_png(&floor_map(), 80));
+    let over_wall = json!([{"x": 21, "y": 50}, {"x": 40, "y": 100}]);
+    let body = |motion: &str| json!({"map": {"image": map}, "robots": over_wall, "algorithm": "kmeans_u", "motion": motion});
+    let (s, v) = post(&app, "/v1/plan/explore", body("ground")).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
+    let (s, v) = post(&app, "/v1/plan/explore", body("aerial")).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    // Every unexplored cell is a candidate for a flying team (nothing is out of reach).
+    assert_eq!(v["candidates"].as_u64().unwrap() as usize, 224 * (224 - 80));
 }

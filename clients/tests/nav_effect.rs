@@ -5,7 +5,9 @@
 
 use mapmae::server::ServerConfig;
 use mapmae_clients::dataset::{Dataset, LoadOptions, Source};
-use mapmae_clients::studies::navigate::{largest_maps, pick_pair, run_one, NavConfig};
+use mapmae_clients::studies::navigate::{
+    largest_maps, pick_pair, run_one, NavConfig, DEFAULT_HORIZON,
+};
 use mapmae_clients::MapmaeClient;
 use std::path::Path;
 
@@ -31,8 +33,10 @@ async fn predictive_navigation_needs_fewer_steps_than_non_predictive() {
         quiet: true,
         ..NavConfig::default()
     };
-    let with = run_one(&client, &map.map, pair, true, &nav).await.unwrap();
-    let without = run_one(&client, &map.map, pair, false, &nav).await.unwrap();
+    let with = run_one(&client, &map.map, pair, Some(DEFAULT_HORIZON), &nav)
+        .await
+        .unwrap();
+    let without = run_one(&client, &map.map, pair, None, &nav).await.unwrap();
     server.stop().await.unwrap();
     eprintln!(
         "map {}: predictive {} steps ({:.0} px, {} surprises), non-predictive {} steps ({:.0} px)",

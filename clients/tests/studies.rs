@@ -13,7 +13,7 @@ use mapmae::planning::sim::{
     simulate_exploration, simulate_navigation, ExploreRun, ExploreSimConfig, KnownMap,
     LocalExplorer, LocalNavigator, NavSimConfig, Prediction, Predictor,
 };
-use mapmae::planning::{CostmapParams, ExploreParams, PlanError, UnknownPolicy};
+use mapmae::planning::{CostmapParams, ExploreParams, Horizon, PlanError, UnknownPolicy};
 use mapmae::server::{ServerConfig, Spawned};
 use mapmae_clients::api::MapmaeClient;
 use mapmae_clients::dataset::MapSample;
@@ -26,7 +26,8 @@ use mapmae_clients::studies::explore::{
 };
 use mapmae_clients::studies::fov::{self, FovConfig};
 use mapmae_clients::studies::navigate::{
-    self, pick_pair, route_is_free, HttpNavigator, NavConfig, NON_PREDICTIVE, PREDICTIVE,
+    self, pick_pair, predictive, route_is_free, HttpNavigator, NavConfig, DEFAULT_HORIZON,
+    NON_PREDICTIVE,
 };
 use mapmae_clients::studies::plan_api;
 
@@ -262,7 +263,11 @@ async fn navigate_study_drives_both_methods_on_shared_pairs() {
     }
     assert!(reached >= 2, "{:?}", r.rows);
     // Both methods ran on the same pairs.
-    for p in r.rows.iter().filter(|x| x.method == PREDICTIVE) {
+    for p in r
+        .rows
+        .iter()
+        .filter(|x| x.method == predictive(DEFAULT_HORIZON))
+    {
         let n = r
             .rows
             .iter()
@@ -337,9 +342,14 @@ async fn local_and_http_planners_give_identical_runs() {
     let client = &server.client;
     let pair = pick_pair(&truth, 1, 100.0).unwrap();
     let mut surprised = 0;
-    for policy in [UnknownPolicy::Free, UnknownPolicy::Predicted] {
+    for (policy, horizon) in [
+        (UnknownPolicy::Free, Horizon::All),
+        (UnknownPolicy::Predicted, Horizon::All),
+        (UnknownPolicy::Predicted, Horizon::FovRings(1)),
+    ] {
         let cfg = NavSimConfig {
             policy,
+            horizon,
             max_step: 32,
             max_steps: 60,
             ..NavSimConfig::default()
@@ -360,7 +370,7 @@ async fn local_and_http_planners_give_identical_runs() {
         )
         .await
         .unwrap();
-        assert_eq!(l, h, "{policy:?}");
+        assert_eq!(l, h, "{policy:?} {horizon}");
         assert!(l.steps > 1 && l.reached(), "{policy:?}: {l:?}");
         surprised += l.surprises + l.fallbacks;
     }
@@ -384,6 +394,7 @@ async fn local_and_http_planners_give_identical_runs() {
         let mut http = HttpExplorer {
             client,
             algorithm: *algorithm,
+            u2_rule: Default::default(),
             seed: 9,
         };
         let l = simulate_exploration(&truth, &starts, &cfg, &mut local)

@@ -21,13 +21,27 @@
 //!   tile centres. Done when no robot has such a tile.
 //! - **KMeans-U**: k-means (k = number of robots) over the reachable unexplored cells; the
 //!   targets are the clusters' medoid cells, assigned to robots by [`super::assign`].
-//! - **KMeans-U2**: as KMeans-U over the reachable unexplored cells plus the explored free cells
-//!   whose variance is above `variance_threshold`; without one, above the `variance_quantile`
-//!   (default 0.9: the top 10 % most uncertain pixels) of the map's variance.
+//! - **KMeans-U2**: the paper clusters "the locations with non-zero variance, along with those
+//!   yet unexplored"; [`U2Rule`] chooses how that reads:
+//!   - `weighted` (the default): the reachable unexplored cells only, each weighted by its
+//!     variance, so the centres lean to where the prediction is least sure. It empties with
+//!     the unexplored cells, so a run ends on its own like KMeans-U;
+//!   - `non_zero`: the reachable unexplored cells plus the explored free cells whose variance is
+//!     above `variance_threshold` (default 0: non-zero), unweighted;
+//!   - `quantile`: as `non_zero` with the threshold at the `variance_quantile` (default 0.9: the
+//!     top 10 % most uncertain pixels) of the map's variance when none is given.
+//!
+//!   The last two never run out of candidates while the model is unsure of something it has
+//!   seen, so they end only when their centres stabilise.
 //! - **KMeans-R**: KMeans-U until the centres have stabilised; from then on (phase `Return`) every
 //!   robot heads for the map centre: robots are assigned to the `n` reachable non-blocked cells
 //!   nearest the map centre, so they gather there without sharing a cell. Done when every robot
 //!   stands on its return cell.
+//!
+//! **Motion** ([`Motion`]): ground robots (the default) move through free space, so only cells
+//! reachable from a robot are targets and a robot never stands on a blocked cell. Aerial robots
+//! fly over obstacles: every cell is reachable, robots may hover over walls, Lawnmower strips
+//! split the whole map into equal bands, and robot-to-target costs are straight-line distances.
 //!
 //! Centres have **stabilised** when there are as many as before and, matched one to one with the
 //! previous centres at minimum total distance, none moved more than `stable_tol` pixels. KMeans-U
@@ -41,7 +55,7 @@ use super::assign::{assign_min_cost, assign_robots, AssignDistance};
 use super::cell::{check_len, check_map, offset, Cell, Point, MOVES};
 use super::costmap::{Costmap, CostmapInput, CostmapParams, UnknownPolicy};
 use super::error::PlanError;
-use super::kmeans::{kmeans, KMeansParams};
+use super::kmeans::{kmeans, kmeans_weighted, KMeansParams};
 use super::lawnmower::{split_strips, sweep};
 use crate::grid::{Class, ClassMap};
 use serde::{Deserialize, Serialize};
@@ -74,6 +88,25 @@ pub enum ExplorePhase {
     Return,
 }
 
+/// How the robots move (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Motion {
+    #[default]
+    Ground,
+    Aerial,
+}
+
+/// Which cells KMeans-U2 clusters (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum U2Rule {
+    #[default]
+    Weighted,
+    NonZero,
+    Quantile,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct ExploreParams {
@@ -90,6 +123,9 @@ pub struct ExploreParams {
     pub variance_threshold: Option<f32>,
     /// KMeans-U2's default threshold rule, in (0, 1).
     pub variance_quantile: f32,
+    /// KMeans-U2's reading of the paper's rule.
+    pub u2_rule: U2Rule,
+    pub motion: Motion,
     /// Robot-to-target cost; `PathLength` plans on the explored map with unknown as free and no
     /// inflation.
     pub distance: AssignDistance,
@@ -106,6 +142,8 @@ impl Default for ExploreParams {
             stable_tol: 1.0,
             variance_threshold: None,
             variance_quantile: DEFAULT_VARIANCE_QUANTILE,
+            u2_rule: U2Rule::Weighted,
+            motion: Motion::Ground,
             distance: AssignDistance::Euclidean,
         }
     }
@@ -183,10 +221,17 @@ impl ExploreParams {
         self.kmeans(1).validate()
     }
 
-    /// KMeans-U2's threshold on this map's variance.
-    fn variance_cut(&self, variance: &[f32]) -> f32 {
-        self.variance_threshold
-            .unwrap_or_else(|| quantile(variance, self.variance_quantile))
+    /// KMeans-U2's threshold on this map's variance for explored cells, `None` under the
+    /// `weighted` rule (which clusters no explored cell).
+    fn variance_cut(&self, variance: &[f32]) -> Option<f32> {
+        match self.u2_rule {
+            U2Rule::Weighted => None,
+            U2Rule::NonZero => Some(self.variance_threshold.unwrap_or(0.0)),
+            U2Rule::Quantile => Some(
+                self.variance_threshold
+                    .unwrap_or_else(|| quantile(variance, self.variance_quantile)),
+            ),
+        }
     }
 
     fn kmeans(&self, k: usize) -> KMeansParams {
@@ -233,7 +278,7 @@ impl ExploreState {
         }
         for (i, &r) in self.robots.iter().enumerate() {
             r.check(&format!("robot {i}"), w, h)?;
-            if self.is_blocked(r.index(w)) {
+            if params.motion == Motion::Ground && self.is_blocked(r.index(w)) {
                 return Err(PlanError::RobotBlocked { robot: i, cell: r });
             }
         }
@@ -328,9 +373,21 @@ pub fn explore_step(
     let (w, h) = (state.known.width, state.known.height);
     params.validate(w, h)?;
     state.validate(params)?;
-    let blocked: Vec<bool> = (0..w * h).map(|i| state.is_blocked(i)).collect();
+    // An aerial team flies over everything: nothing blocks a walk, and distances are straight.
+    let aerial = params.motion == Motion::Aerial;
+    let flat;
+    let params = if aerial {
+        flat = ExploreParams {
+            distance: AssignDistance::Euclidean,
+            ..*params
+        };
+        &flat
+    } else {
+        params
+    };
+    let blocked: Vec<bool> = (0..w * h).map(|i| !aerial && state.is_blocked(i)).collect();
     let cut = match (params.algorithm, &state.variance) {
-        (ExploreAlgorithm::KMeansU2, Some(v)) => Some(params.variance_cut(v)),
+        (ExploreAlgorithm::KMeansU2, Some(v)) => params.variance_cut(v),
         _ => None,
     };
     let mut d = match params.algorithm {
@@ -429,6 +486,16 @@ fn kmeans_step(
         let stride = candidates.len().div_ceil(MAX_KMEANS_POINTS);
         candidates = candidates.into_iter().step_by(stride).collect();
     }
+    // KMeans-U2 `weighted`: the candidates (unexplored cells only) pull by their variance.
+    let weights: Option<Vec<f64>> = match (params.algorithm, params.u2_rule, &state.variance) {
+        (ExploreAlgorithm::KMeansU2, U2Rule::Weighted, Some(v)) => Some(
+            candidates
+                .iter()
+                .map(|c| f64::from(v[c.index(w)].max(0.0)))
+                .collect(),
+        ),
+        _ => None,
+    };
     if candidates.is_empty() {
         if params.algorithm == ExploreAlgorithm::KMeansR {
             return return_step(state, params, blocked, state.prev_centres.clone(), Some(0));
@@ -445,7 +512,11 @@ fn kmeans_step(
             variance_threshold: None,
         });
     }
-    let clusters = kmeans(&candidates, &params.kmeans(state.robots.len()))?;
+    let kp = params.kmeans(state.robots.len());
+    let clusters = match &weights {
+        Some(wt) => kmeans_weighted(&candidates, wt, &kp)?,
+        None => kmeans(&candidates, &kp)?,
+    };
     let cells = clusters.medoid_cells(&candidates);
     let shift = centre_shift(&state.prev_centres, &clusters.centres)?;
     let stabilised = shift.is_some_and(|s| s <= params.stable_tol);

@@ -5,6 +5,10 @@
 //! Lloyd iterations follow until no centre moves more than `tol` pixels or `max_iter` runs out.
 //! The only random draws are in the seeding, so one seed and one point list give one answer.
 //!
+//! [`kmeans_weighted`] gives each point a weight (KMeans-U2 weights unexplored cells by their
+//! uncertainty): the seeding draws with probability proportional to weight times squared
+//! distance and the centres are weighted means. With equal weights it is [`kmeans`].
+//!
 //! Fewer points than clusters is not an error: with `d` distinct points and `k > d`, the result
 //! has `d` clusters, one per distinct point. An empty point list gives no clusters. A cluster that
 //! empties during Lloyd iterations is re-seeded on the point farthest from its centre; one that is
@@ -119,7 +123,38 @@ fn nearest(p: Point, centres: &[Point]) -> (usize, f64) {
 }
 
 pub fn kmeans(points: &[Cell], params: &KMeansParams) -> Result<Clustering, PlanError> {
+    cluster(points, None, params)
+}
+
+/// k-means with one weight per point; weights must be finite and non-negative, and a point of
+/// weight 0 still belongs to its nearest cluster but pulls nothing.
+pub fn kmeans_weighted(
+    points: &[Cell],
+    weights: &[f64],
+    params: &KMeansParams,
+) -> Result<Clustering, PlanError> {
+    if weights.len() != points.len() {
+        return Err(PlanError::invalid(format!(
+            "{} weights for {} points",
+            weights.len(),
+            points.len()
+        )));
+    }
+    if let Some(w) = weights.iter().find(|w| !(w.is_finite() && **w >= 0.0)) {
+        return Err(PlanError::invalid(format!(
+            "k-means weights must be finite and >= 0, got {w}"
+        )));
+    }
+    cluster(points, Some(weights), params)
+}
+
+fn cluster(
+    points: &[Cell],
+    weights: Option<&[f64]>,
+    params: &KMeansParams,
+) -> Result<Clustering, PlanError> {
     params.validate()?;
+    let weight = |i: usize| weights.map_or(1.0, |w| w[i]);
     if points.is_empty() {
         return Ok(Clustering {
             centres: vec![],
@@ -140,13 +175,16 @@ pub fn kmeans(points: &[Cell], params: &KMeansParams) -> Result<Clustering, Plan
     let mut centres = vec![pts[rng.random_range(0..pts.len())]];
     let mut dmin: Vec<f64> = pts.iter().map(|&p| d2(p, centres[0])).collect();
     while centres.len() < k {
-        let total: f64 = dmin.iter().sum();
+        // Points of weight 0 are drawn as if their weight were tiny, so k distinct centres
+        // exist whenever k distinct points do.
+        let share = |i: usize, d: f64| d * weight(i).max(1e-12);
+        let total: f64 = dmin.iter().enumerate().map(|(i, &d)| share(i, d)).sum();
         let r = rng.random::<f64>() * total;
         let mut acc = 0.0;
         let mut pick = None;
         for (i, &d) in dmin.iter().enumerate() {
             if d > 0.0 {
-                acc += d;
+                acc += share(i, d);
                 pick = Some(i);
                 if acc > r {
                     break;
@@ -169,18 +207,19 @@ pub fn kmeans(points: &[Cell], params: &KMeansParams) -> Result<Clustering, Plan
         for (l, &p) in labels.iter_mut().zip(&pts) {
             *l = nearest(p, &centres).0;
         }
-        let mut sum = vec![(0.0f64, 0.0f64, 0usize); centres.len()];
-        for (&l, &p) in labels.iter().zip(&pts) {
-            sum[l].0 += p.x;
-            sum[l].1 += p.y;
-            sum[l].2 += 1;
+        let mut sum = vec![(0.0f64, 0.0f64, 0.0f64); centres.len()];
+        for (i, (&l, &p)) in labels.iter().zip(&pts).enumerate() {
+            let w = weight(i);
+            sum[l].0 += w * p.x;
+            sum[l].1 += w * p.y;
+            sum[l].2 += w;
         }
         let mut shift = 0.0f64;
         for j in 0..centres.len() {
-            let new = if sum[j].2 > 0 {
+            let new = if sum[j].2 > 0.0 {
                 Point {
-                    x: sum[j].0 / sum[j].2 as f64,
-                    y: sum[j].1 / sum[j].2 as f64,
+                    x: sum[j].0 / sum[j].2,
+                    y: sum[j].1 / sum[j].2,
                 }
             } else {
                 // Re-seed an empty cluster on the worst-served point (lowest index on ties).
@@ -253,6 +292,38 @@ mod tests {
             }
         }
         (pts, truth)
+    }
+
+    #[test]
+    fn weights_pull_the_centres_and_equal_weights_change_nothing() {
+        let (pts, _) = blobs(4);
+        let p = KMeansParams {
+            k: 3,
+            seed: 2,
+            ..Default::default()
+        };
+        let ones = vec![1.0; pts.len()];
+        assert_eq!(
+            kmeans_weighted(&pts, &ones, &p).unwrap(),
+            kmeans(&pts, &p).unwrap()
+        );
+        // One cluster over a line of points, all the weight on its right end.
+        let line: Vec<Cell> = (0..11).map(|x| Cell::new(x * 10, 0)).collect();
+        let mut w = vec![0.0; 11];
+        w[10] = 1.0;
+        let one = KMeansParams { k: 1, ..p };
+        let c = kmeans_weighted(&line, &w, &one).unwrap();
+        assert_eq!(c.centres, vec![Point { x: 100.0, y: 0.0 }]);
+        assert_eq!(
+            kmeans(&line, &one).unwrap().centres,
+            vec![Point { x: 50.0, y: 0.0 }]
+        );
+        assert!(kmeans_weighted(&line, &w[..3], &one).is_err());
+        let mut bad = w.clone();
+        bad[0] = f64::NAN;
+        assert!(kmeans_weighted(&line, &bad, &one).is_err());
+        bad[0] = -1.0;
+        assert!(kmeans_weighted(&line, &bad, &one).is_err());
     }
 
     #[test]

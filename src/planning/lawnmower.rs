@@ -227,3 +227,41 @@ mod tests {
         .is_err());
     }
 }
+
+/// Where aerial Lawnmower robots start: robot `i` at the first waypoint of strip `i` of a map
+/// whose every cell is explorable (an aerial team flies over walls, so its strips split the whole
+/// map), i.e. at the start of its scanline.
+pub fn scanline_starts(
+    width: usize,
+    height: usize,
+    robots: usize,
+    spacing: usize,
+) -> Result<Vec<Cell>, PlanError> {
+    let open = vec![true; width * height];
+    split_strips(&open, width, height, robots)?
+        .iter()
+        .map(|s| {
+            sweep(s, height, spacing)?
+                .first()
+                .map(|t| t.waypoint)
+                .ok_or_else(|| PlanError::invalid("an empty map has no scanline"))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod scanline_tests {
+    use super::*;
+
+    #[test]
+    fn aerial_lawnmower_robots_start_at_the_top_of_their_strips() {
+        let starts = scanline_starts(224, 224, 3, 48).unwrap();
+        // Strips of 75, 74, 75 columns; the first lane of each is 48 px wide from its left edge.
+        assert_eq!(
+            starts,
+            vec![Cell::new(23, 23), Cell::new(98, 23), Cell::new(172, 23)]
+        );
+        assert!(scanline_starts(224, 224, 0, 48).is_err());
+        assert!(scanline_starts(224, 224, 3, 0).is_err());
+    }
+}

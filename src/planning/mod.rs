@@ -61,11 +61,13 @@ pub use costmap::{Costmap, CostmapInput, CostmapParams, UnknownPolicy};
 pub use error::PlanError;
 pub use explore::{
     explore_step, ExploreAlgorithm, ExploreDecision, ExploreParams, ExplorePhase, ExploreState,
-    MAX_ROBOTS,
+    Motion, U2Rule, MAX_ROBOTS,
 };
-pub use kmeans::{kmeans, Clustering, KMeansParams};
-pub use lawnmower::{split_strips, sweep, Strip, SweepTile};
-pub use navigate::{navigate_on, navigate_step, NavigateDecision, NavigateParams, WaypointLimit};
+pub use kmeans::{kmeans, kmeans_weighted, Clustering, KMeansParams};
+pub use lawnmower::{scanline_starts, split_strips, sweep, Strip, SweepTile};
+pub use navigate::{
+    navigate_on, navigate_step, Horizon, NavigateDecision, NavigateParams, WaypointLimit,
+};
 pub use sim::{
     advance, coverage, map_accuracy, sense, KnownMap, MoveRule, Prediction, StepOutcome, StopReason,
 };

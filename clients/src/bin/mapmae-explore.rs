@@ -2,13 +2,15 @@
 //! algorithm) against a running server.
 //!
 //! ```text
-//! cargo run --release -p mapmae-clients --bin mapmae-explore -- --maps-limit 10 --runs 2
+//! cargo run --release -p mapmae-clients --bin mapmae-explore -- --maps-limit 10 --runs 2 \
+//!   --u2-rules weighted,non_zero
 //! ```
 
 use std::process::ExitCode;
 
 use clap::Parser;
-use mapmae::planning::sim::ExploreSimConfig;
+use mapmae::planning::sim::{ExploreSimConfig, DEFAULT_FLIGHT_STEP};
+use mapmae::planning::Motion;
 use mapmae_clients::studies::cli::{self, StudyArgs};
 use mapmae_clients::studies::explore::{self, ExploreConfig};
 
@@ -36,9 +38,25 @@ struct Args {
     /// Sensor footprint side, pixels.
     #[arg(long, default_value_t = 48)]
     footprint: usize,
-    /// Most moves per robot per step.
+    /// How the robots move: `aerial` (the paper's: straight flights over obstacles, random
+    /// starts, whole-map coverage and accuracy) or `ground` (A* through observed free cells,
+    /// starts deployed together, building-only coverage).
+    #[arg(long, value_enum, default_value = "aerial")]
+    motion: MotionArg,
+    /// Aerial: longest straight flight per robot per step, pixels.
+    #[arg(long, default_value_t = DEFAULT_FLIGHT_STEP)]
+    flight_step: f64,
+    /// Ground: most moves per robot per step.
     #[arg(long, default_value_t = 16)]
     max_step: usize,
+    /// KMeans-U2 readings, one strategy each (comma-separated): weighted (unexplored cells
+    /// weighted by uncertainty, the default), non_zero (plus explored cells of non-zero
+    /// variance), quantile (plus explored cells above the 0.9 variance quantile).
+    #[arg(long, value_delimiter = ',', default_value = "weighted")]
+    u2_rules: Vec<String>,
+    /// Runs in flight at once (the server batches their forwards).
+    #[arg(long, default_value_t = 4)]
+    concurrency: usize,
     /// Step cap per run.
     #[arg(long, default_value_t = 200)]
     max_steps: usize,
@@ -53,6 +71,12 @@ struct Args {
     stop_when_stable: bool,
 }
 
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum MotionArg {
+    Aerial,
+    Ground,
+}
+
 #[tokio::main]
 async fn main() -> ExitCode {
     let args = Args::parse();
@@ -62,14 +86,26 @@ async fn main() -> ExitCode {
             .iter()
             .map(|a| explore::parse_algorithm(a))
             .collect::<Result<Vec<_>, _>>()?;
+        let u2_rules = args
+            .u2_rules
+            .iter()
+            .map(|r| explore::parse_u2_rule(r))
+            .collect::<Result<Vec<_>, _>>()?;
         let client = args.study.connect().await?;
         let cfg = ExploreConfig {
             algorithms,
+            u2_rules,
+            concurrency: args.concurrency,
             runs: args.runs,
             robots: args.robots,
             sim: ExploreSimConfig {
                 footprint: args.footprint,
                 max_step: args.max_step,
+                motion: match args.motion {
+                    MotionArg::Aerial => Motion::Aerial,
+                    MotionArg::Ground => Motion::Ground,
+                },
+                flight_step: args.flight_step,
                 max_steps: args.max_steps,
                 target: args.target,
                 stop_at_target: !args.run_to_end,

@@ -32,7 +32,10 @@ async fn main() -> ExitCode {
     let args = Args::parse();
     let run = async {
         let client = args.study.connect().await?;
-        let maps = args.study.load_maps(None)?;
+        // The FoV maps are fully known, so doors matter only as pixels: keep the source's.
+        let mut study = args.study.clone();
+        study.r2v_doors.get_or_insert(cli::Doors::Closed);
+        let maps = study.load_maps(None)?;
         let cfg = FovConfig {
             rings: args.rings.clone(),
             out_dir: args.study.out_dir("results/fov"),

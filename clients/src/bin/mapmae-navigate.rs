@@ -1,12 +1,14 @@
 //! `mapmae-navigate`: predictive against non-predictive navigation over `/v1/plan/navigate`.
 //!
 //! ```text
-//! cargo run --release -p mapmae-clients --bin mapmae-navigate -- --pairs 20 --nav-maps 5
+//! cargo run --release -p mapmae-clients --bin mapmae-navigate -- --pairs 20 --nav-maps 5 \
+//!   --horizon 1,2,3,all
 //! ```
 
 use std::process::ExitCode;
 
 use clap::Parser;
+use mapmae::planning::Horizon;
 use mapmae_clients::studies::cli::{self, StudyArgs};
 use mapmae_clients::studies::navigate::{self, NavConfig};
 
@@ -25,9 +27,17 @@ struct Args {
     /// Start-goal pairs in all, spread over the maps.
     #[arg(long, default_value_t = 20)]
     pairs: usize,
-    /// Most moves per step.
-    #[arg(long, default_value_t = 32)]
+    /// Most moves per step, the same for both methods; the default is far above both
+    /// frontiers, so the frontier, not this, ends a step.
+    #[arg(long, default_value_t = 2000)]
     max_step: usize,
+    /// Horizons of the predictive runs, one method each: ring counts 1..3 (the FoV expansions
+    /// 1.17x, 1.40x, 1.75x) or `all`, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "3")]
+    horizon: Vec<Horizon>,
+    /// Runs in flight at once (the server batches their forwards).
+    #[arg(long, default_value_t = 4)]
+    concurrency: usize,
     #[arg(long, default_value_t = 48)]
     footprint: usize,
     /// Step cap per run.
@@ -51,6 +61,8 @@ async fn main() -> ExitCode {
             maps: args.nav_maps,
             pairs: args.pairs,
             max_step: args.max_step,
+            horizons: args.horizon.clone(),
+            concurrency: args.concurrency,
             footprint: args.footprint,
             max_steps: args.max_steps,
             min_distance: args.min_distance,

@@ -24,6 +24,11 @@ pub struct StudyArgs {
     /// Use this many procedurally generated floor plans instead of the validation split.
     #[arg(long)]
     pub procgen: Option<usize>,
+    /// R2V plans of the validation split with their doors `open` (gaps cut in the walls, so
+    /// rooms connect; the default of the navigation and exploration studies) or `closed` (as
+    /// the source draws them; the default of the FoV study).
+    #[arg(long, value_enum)]
+    pub r2v_doors: Option<Doors>,
     /// Use at most this many maps, spread evenly over the sorted list.
     #[arg(long)]
     pub maps_limit: Option<usize>,
@@ -36,6 +41,12 @@ pub struct StudyArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Doors {
+    Open,
+    Closed,
 }
 
 impl StudyArgs {
@@ -57,7 +68,11 @@ impl StudyArgs {
                 count,
                 seed: MapSource::PROCGEN_SEED.wrapping_add(self.seed),
             },
-            None => MapSource::from_args(self.data.clone(), self.maps.clone()),
+            None => MapSource::from_args(
+                self.data.clone(),
+                self.maps.clone(),
+                self.r2v_doors.unwrap_or(Doors::Open) == Doors::Open,
+            ),
         }
     }
 

@@ -75,6 +75,7 @@ mod tests {
             unknown_policy: None,
             costmap: None,
             max_step: Some(32),
+            horizon: None,
             uncertainty: None,
             include_prediction: false,
             include_costmap: false,
@@ -99,6 +100,8 @@ mod tests {
             phase: ExplorePhase::Explore,
             uncertainty: None,
             predict: Some(true),
+            u2_rule: None,
+            motion: None,
         };
         let v = serde_json::to_value(&e).unwrap();
         assert_eq!(v["algorithm"], "kmeans_u2");

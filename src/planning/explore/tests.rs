@@ -99,6 +99,7 @@ fn kmeans_u2_adds_uncertain_explored_cells() {
     let u = explore_step(&s, &params()).unwrap();
     let p2 = ExploreParams {
         algorithm: ExploreAlgorithm::KMeansU2,
+        u2_rule: U2Rule::NonZero,
         variance_threshold: Some(0.1),
         ..params()
     };
@@ -111,6 +112,16 @@ fn kmeans_u2_adds_uncertain_explored_cells() {
     };
     assert_eq!(explore_step(&s, &strict).unwrap().candidates, u.candidates);
     assert!(distinct(&u2.targets));
+    // `non_zero` without a threshold: every explored free cell of non-zero variance.
+    let nz = ExploreParams {
+        variance_threshold: None,
+        ..p2
+    };
+    let d = explore_step(&s, &nz).unwrap();
+    assert_eq!(
+        (d.candidates, d.variance_threshold),
+        (u.candidates + 34, Some(0.0))
+    );
     let no_var = ExploreState {
         variance: None,
         ..s
@@ -126,6 +137,7 @@ fn kmeans_u2_defaults_to_the_top_decile_of_the_variance() {
     s.variance = Some((0..60 * 30).map(|i| (i % 60) as f32).collect());
     let p = ExploreParams {
         algorithm: ExploreAlgorithm::KMeansU2,
+        u2_rule: U2Rule::Quantile,
         ..params()
     };
     let d = explore_step(&s, &p).unwrap();
@@ -147,6 +159,82 @@ fn kmeans_u2_defaults_to_the_top_decile_of_the_variance() {
         };
         assert!(s.validate_before_variance(&bad).is_err(), "{q}");
     }
+}
+
+#[test]
+fn weighted_kmeans_u2_clusters_unexplored_cells_pulled_by_their_variance() {
+    // One robot: the single centre is the weighted mean of the unexplored right room.
+    let mut s = state(vec![Cell::new(2, 2)]);
+    let mut var = vec![0.0f32; 60 * 30];
+    for y in 0..30 {
+        for x in 31..60 {
+            var[y * 60 + x] = if x >= 55 { 1.0 } else { 0.01 };
+        }
+        // Explored cells are never candidates under `weighted`, however uncertain.
+        var[y * 60 + 3] = 5.0;
+    }
+    s.variance = Some(var);
+    let u = explore_step(&s, &params()).unwrap();
+    let p = ExploreParams {
+        algorithm: ExploreAlgorithm::KMeansU2,
+        ..params()
+    };
+    assert_eq!(p.u2_rule, U2Rule::Weighted, "the default reading");
+    let d = explore_step(&s, &p).unwrap();
+    assert_eq!(d.candidates, u.candidates);
+    assert_eq!(d.variance_threshold, None);
+    assert!(u.centres[0].x < 46.0, "{:?}", u.centres);
+    assert!(d.centres[0].x > 52.0, "{:?}", d.centres);
+    assert!(!s.explored[d.targets[0].index(60)]);
+    // Everything explored: no candidate left, so it is done on its own.
+    let seen = ExploreState {
+        explored: vec![true; 60 * 30],
+        ..s
+    };
+    let end = explore_step(&seen, &p).unwrap();
+    assert!(end.done && end.candidates == 0, "{end:?}");
+}
+
+#[test]
+fn aerial_teams_reach_walled_off_space_and_may_hover_over_walls() {
+    let mut s = state(vec![Cell::new(2, 2)]);
+    // The door closed: a ground team is done, a flying one is not.
+    for y in 12..18 {
+        s.known.set(30, y, Class::Occupied);
+    }
+    let aerial = ExploreParams {
+        motion: Motion::Aerial,
+        ..params()
+    };
+    let d = explore_step(&s, &aerial).unwrap();
+    assert!(!d.done && d.candidates == 29 * 30, "{d:?}");
+    assert!(d.targets[0].x > 30);
+    // A robot over the (explored) wall is accepted only in the air.
+    let over = ExploreState {
+        robots: vec![Cell::new(30, 5)],
+        ..s.clone()
+    };
+    assert!(explore_step(&over, &params()).is_err());
+    assert!(explore_step(&over, &aerial).is_ok());
+    // Lawnmower strips split the whole map, walls included: two robots, 30 columns each.
+    let lm = ExploreParams {
+        algorithm: ExploreAlgorithm::Lawnmower,
+        ..aerial
+    };
+    let two = ExploreState {
+        robots: vec![Cell::new(2, 2), Cell::new(40, 2)],
+        ..s
+    };
+    let d = explore_step(&two, &lm).unwrap();
+    assert!(
+        d.targets[0].x < 30 && d.targets[1].x >= 30,
+        "{:?}",
+        d.targets
+    );
+    assert!(
+        d.targets[1].x > 30,
+        "the right robot sweeps the unexplored room"
+    );
 }
 
 #[test]

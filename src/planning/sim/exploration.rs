@@ -3,6 +3,19 @@
 //! every strategy call the run records coverage and, when the strategy's answer came with a
 //! prediction, the accuracy of the observed-plus-predicted map.
 //!
+//! Two motions ([`Motion`]):
+//! - **ground** robots plan A* to their targets on what the team knows and move through observed
+//!   free cells only, at most `max_step` moves a step;
+//! - **aerial** robots (the paper's: they "fly at a height taller than the obstacles and do not
+//!   collide with each other") fly a straight line towards their target, at most `flight_step`
+//!   pixels a step (default 16, one patch), over walls and outside alike; a robot whose end cell
+//!   another robot holds stays where it is, so no two share a cell. The room's extent is known
+//!   beforehand, so coverage counts every pixel of the map, and the accuracy that ends a run is
+//!   the whole map's.
+//!
+//! Either way every robot senses its footprint at the end of each step, not along the way, and
+//! the team's observations are merged into one known map.
+//!
 //! How the targets are obtained is the [`ExplorePlanner`]'s business: [`LocalExplorer`] calls
 //! [`explore_step`] in process, the study client asks the server's `/v1/plan/explore`. Each
 //! robot's own route is planned here, with the same library call either way.
@@ -20,7 +33,7 @@ use crate::planning::astar::astar;
 use crate::planning::cell::{check_map, Cell, Point};
 use crate::planning::costmap::{Costmap, CostmapParams, UnknownPolicy};
 use crate::planning::error::PlanError;
-use crate::planning::explore::{explore_step, ExploreParams, ExplorePhase, ExploreState};
+use crate::planning::explore::{explore_step, ExploreParams, ExplorePhase, ExploreState, Motion};
 
 /// What the loop asks for at each step.
 #[derive(Debug, Clone, Copy)]
@@ -33,6 +46,7 @@ pub struct ExploreQuery<'a> {
     pub phase: ExplorePhase,
     /// The sensor footprint, also the lawnmower's lane spacing.
     pub footprint: usize,
+    pub motion: Motion,
 }
 
 /// One strategy answer.
@@ -91,6 +105,7 @@ impl ExplorePlanner for LocalExplorer<'_> {
         };
         let params = ExploreParams {
             footprint: q.footprint,
+            motion: q.motion,
             ..self.params
         };
         let d = explore_step(&state, &params)?;
@@ -105,17 +120,37 @@ impl ExplorePlanner for LocalExplorer<'_> {
     }
 }
 
+/// Aerial flight per step, pixels: one patch, a third of the footprint, so consecutive
+/// footprints along a flight overlap and leave no gap.
+pub const DEFAULT_FLIGHT_STEP: f64 = 16.0;
+
+/// Where a straight flight from `from` towards `to` ends after at most `step` pixels: the cell
+/// nearest the point that far along the line, or `to` itself when it is closer.
+pub fn fly(from: Cell, to: Cell, step: f64) -> Cell {
+    let d = from.dist(to);
+    if d <= step {
+        return to;
+    }
+    let t = step / d;
+    let along = |a: usize, b: usize| (a as f64 + (b as f64 - a as f64) * t).round() as usize;
+    Cell::new(along(from.x, to.x), along(from.y, to.y))
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct ExploreSimConfig {
     pub footprint: usize,
-    /// Most moves per robot per step.
+    /// Most moves per robot per step (ground).
     pub max_step: usize,
+    pub motion: Motion,
+    /// Longest straight flight per robot per step, pixels (aerial).
+    pub flight_step: f64,
     /// Step cap per run.
     pub max_steps: usize,
     /// Accuracy the prediction must reach; the run records the coverage when it first does.
     pub target: f64,
-    /// End the run once both accuracies (all pixels, building only) have reached the target.
+    /// End the run once both accuracies (all pixels, building only) have reached the target;
+    /// aerial runs end once the whole map's has.
     pub stop_at_target: bool,
     /// Ignore a `done` that only says the k-means centres have stabilised: the run then ends
     /// only when nothing is left to explore or KMeans-R's team has gathered.
@@ -127,6 +162,8 @@ impl Default for ExploreSimConfig {
         ExploreSimConfig {
             footprint: DEFAULT_FOOTPRINT,
             max_step: 16,
+            motion: Motion::Ground,
+            flight_step: DEFAULT_FLIGHT_STEP,
             max_steps: 300,
             target: 0.95,
             stop_at_target: false,
@@ -165,7 +202,9 @@ impl ExploreStop {
 pub struct ExploreRun {
     pub steps: usize,
     pub stop: ExploreStop,
-    /// Coverage after each step, starting with the initial sensing.
+    /// Coverage after each step, starting with the initial sensing: the observed share of the
+    /// building (the truth's non-outside pixels) for ground robots, of the whole map for aerial
+    /// ones.
     pub coverage: Vec<f64>,
     /// Accuracy of the composite map (observed + predicted) against the truth over all pixels,
     /// one per step like `coverage` when the answers carried predictions, else empty.
@@ -192,14 +231,32 @@ pub async fn simulate_exploration<P: ExplorePlanner>(
 ) -> Result<ExploreRun, P::Error> {
     check_map("true map", truth)?;
     let (w, h) = (truth.width, truth.height);
+    let aerial = cfg.motion == Motion::Aerial;
+    if aerial && !(cfg.flight_step.is_finite() && cfg.flight_step >= 1.0) {
+        return Err(PlanError::invalid(format!(
+            "flight_step must be at least 1 pixel, got {}",
+            cfg.flight_step
+        ))
+        .into());
+    }
     let mut known = KnownMap::unknown(w, h);
     for (i, &s) in starts.iter().enumerate() {
         s.check(&format!("robot {i}"), w, h)?;
-        if truth.get(s.x, s.y) != Class::Free {
+        if !aerial && truth.get(s.x, s.y) != Class::Free {
             return Err(PlanError::RobotBlocked { robot: i, cell: s }.into());
+        }
+        if aerial && starts[..i].contains(&s) {
+            return Err(PlanError::invalid(format!("robots {i} and another start on {s}")).into());
         }
         sense(truth, &mut known, s, cfg.footprint)?;
     }
+    let covered = |known: &KnownMap| -> Result<f64, PlanError> {
+        if aerial {
+            Ok(known.observed() as f64 / known.known.len().max(1) as f64)
+        } else {
+            coverage(truth, known)
+        }
+    };
     let plan_params = CostmapParams {
         unknown: UnknownPolicy::Free,
         ..CostmapParams::default()
@@ -211,7 +268,7 @@ pub async fn simulate_exploration<P: ExplorePlanner>(
     let mut run = ExploreRun {
         steps: 0,
         stop: ExploreStop::Cap,
-        coverage: vec![coverage(truth, &known)?],
+        coverage: vec![covered(&known)?],
         accuracy: vec![],
         at_target: None,
         at_target_inside: None,
@@ -225,6 +282,7 @@ pub async fn simulate_exploration<P: ExplorePlanner>(
             prev_centres: &prev_centres,
             phase,
             footprint: cfg.footprint,
+            motion: cfg.motion,
         };
         let mut answer = planner.targets(&query).await?;
         if answer.targets.len() != robots.len() {
@@ -248,7 +306,7 @@ pub async fn simulate_exploration<P: ExplorePlanner>(
                 run.at_target = Some(now);
             }
         }
-        let reached = run.at_target.is_some() && run.at_target_inside.is_some();
+        let reached = run.at_target.is_some() && (aerial || run.at_target_inside.is_some());
         let finished = answer.candidates == 0 || answer.phase == ExplorePhase::Return;
         let targets = answer.targets.clone();
         let (centres, next_phase) = (answer.centres.clone(), answer.phase);
@@ -266,13 +324,26 @@ pub async fn simulate_exploration<P: ExplorePlanner>(
             run.stop = ExploreStop::Cap;
             break;
         }
-        let costmap = Costmap::build(&known.input(None, None), &plan_params)?;
         let before = (robots.clone(), known.observed());
-        for (r, &t) in robots.iter_mut().zip(&targets) {
-            if *r == t {
-                continue;
+        if aerial {
+            for i in 0..robots.len() {
+                let end = fly(robots[i], targets[i], cfg.flight_step);
+                if !robots.contains(&end) {
+                    robots[i] = end;
+                }
+                sense(truth, &mut known, robots[i], cfg.footprint)?;
             }
-            match astar(&costmap, *r, t) {
+        }
+        let costmap = if aerial {
+            None
+        } else {
+            Some(Costmap::build(&known.input(None, None), &plan_params)?)
+        };
+        for (r, &t) in robots.iter_mut().zip(&targets) {
+            let Some(costmap) = costmap.as_ref().filter(|_| *r != t) else {
+                continue;
+            };
+            match astar(costmap, *r, t) {
                 Ok(path) => {
                     let step = advance(
                         truth,
@@ -290,7 +361,7 @@ pub async fn simulate_exploration<P: ExplorePlanner>(
             }
         }
         run.steps += 1;
-        run.coverage.push(coverage(truth, &known)?);
+        run.coverage.push(covered(&known)?);
         let stalled = before == (robots.clone(), known.observed())
             && next_phase == phase
             && centres == prev_centres;
@@ -392,6 +463,186 @@ mod tests {
             }
             eprintln!("{algorithm:?}: {} steps, coverage {cov:.3}", run.steps);
         }
+    }
+
+    /// 96x96: the left half free, a solid wall column at x = 40..44 with no door, the right part
+    /// free; an outside band along the bottom.
+    fn walled_off() -> ClassMap {
+        let mut m = ClassMap::filled(96, 96, Class::Free);
+        for y in 0..96 {
+            for x in 0..96 {
+                if (40..44).contains(&x) {
+                    m.set(x, y, Class::Occupied);
+                } else if y >= 80 {
+                    m.set(x, y, Class::Outside);
+                }
+            }
+        }
+        m
+    }
+
+    fn aerial_cfg() -> ExploreSimConfig {
+        ExploreSimConfig {
+            footprint: 16,
+            motion: Motion::Aerial,
+            flight_step: 8.0,
+            max_steps: 400,
+            until_target: true,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn aerial_robots_fly_over_walls_that_stop_ground_robots() {
+        let truth = walled_off();
+        let starts = [Cell::new(10, 10), Cell::new(20, 60)];
+        let params = ExploreParams {
+            algorithm: ExploreAlgorithm::KMeansU,
+            seed: 3,
+            ..Default::default()
+        };
+        let ground_cfg = ExploreSimConfig {
+            motion: Motion::Ground,
+            max_step: 8,
+            ..aerial_cfg()
+        };
+        let mut blind = LocalExplorer {
+            params,
+            predict: None,
+        };
+        let ground = ready(simulate_exploration(
+            &truth,
+            &starts,
+            &ground_cfg,
+            &mut blind,
+        ))
+        .unwrap();
+        assert!(
+            ground.robots.iter().all(|r| r.x < 40),
+            "{:?}",
+            ground.robots
+        );
+        let mut flyer = LocalExplorer {
+            params,
+            predict: None,
+        };
+        let air = ready(simulate_exploration(
+            &truth,
+            &starts,
+            &aerial_cfg(),
+            &mut flyer,
+        ))
+        .unwrap();
+        assert_eq!(air.stop, ExploreStop::Done);
+        // Everything seen, the far side included: coverage here is over the whole map.
+        assert_eq!(*air.coverage.last().unwrap(), 1.0);
+        assert!(*ground.coverage.last().unwrap() < 0.6);
+        // Some step ended over the wall or beyond it.
+        let mut positions = vec![];
+        let mut k = KnownMap::unknown(96, 96);
+        for &s in &starts {
+            sense(&truth, &mut k, s, 16).unwrap();
+        }
+        for a in &air.answers {
+            positions.extend(a.targets.iter().copied());
+        }
+        assert!(positions.iter().any(|c| c.x >= 40), "{positions:?}");
+        assert!(air.robots.iter().all(|r| r.in_bounds(96, 96)));
+        // A robot may start over a wall when it flies, never when it drives.
+        let over = [Cell::new(41, 10)];
+        assert!(ready(simulate_exploration(
+            &truth,
+            &over,
+            &aerial_cfg(),
+            &mut flyer
+        ))
+        .is_ok());
+        assert!(ready(simulate_exploration(&truth, &over, &ground_cfg, &mut blind)).is_err());
+        let same = [Cell::new(5, 5), Cell::new(5, 5)];
+        assert!(ready(simulate_exploration(
+            &truth,
+            &same,
+            &aerial_cfg(),
+            &mut flyer
+        ))
+        .is_err());
+    }
+
+    #[test]
+    fn flights_are_straight_bounded_and_never_share_a_cell() {
+        assert_eq!(
+            fly(Cell::new(0, 0), Cell::new(30, 40), 10.0),
+            Cell::new(6, 8)
+        );
+        assert_eq!(fly(Cell::new(5, 5), Cell::new(8, 9), 10.0), Cell::new(8, 9));
+        assert_eq!(
+            fly(Cell::new(50, 50), Cell::new(10, 50), 16.0),
+            Cell::new(34, 50)
+        );
+        let truth = walled_off();
+        let starts = [Cell::new(10, 10), Cell::new(80, 10), Cell::new(50, 70)];
+        for algorithm in [ExploreAlgorithm::Lawnmower, ExploreAlgorithm::KMeansR] {
+            let mut planner = LocalExplorer {
+                params: ExploreParams {
+                    algorithm,
+                    seed: 1,
+                    ..Default::default()
+                },
+                predict: None,
+            };
+            let cfg = aerial_cfg();
+            let run = ready(simulate_exploration(&truth, &starts, &cfg, &mut planner)).unwrap();
+            assert_eq!(run.stop, ExploreStop::Done, "{algorithm:?}");
+            let mut seen = run.robots.clone();
+            seen.sort();
+            seen.dedup();
+            assert_eq!(
+                seen.len(),
+                3,
+                "{algorithm:?} robots share a cell: {:?}",
+                run.robots
+            );
+            assert!(run.coverage.windows(2).all(|w| w[1] >= w[0]));
+        }
+    }
+
+    #[test]
+    fn aerial_runs_end_on_the_whole_map_accuracy() {
+        // The predictor says Free everywhere: right on the free floor, wrong on the wall and the
+        // outside band, so the whole map is 95 % right only once most of those are observed.
+        let truth = walled_off();
+        let starts = [Cell::new(10, 10), Cell::new(60, 10)];
+        let mut planner = LocalExplorer {
+            params: ExploreParams {
+                algorithm: ExploreAlgorithm::KMeansU,
+                seed: 2,
+                ..Default::default()
+            },
+            predict: Some(Box::new(|_: &KnownMap| {
+                Ok(Prediction {
+                    map: ClassMap::filled(96, 96, Class::Free),
+                    uncertainty: None,
+                })
+            })),
+        };
+        let cfg = ExploreSimConfig {
+            stop_at_target: true,
+            ..aerial_cfg()
+        };
+        let run = ready(simulate_exploration(&truth, &starts, &cfg, &mut planner)).unwrap();
+        assert_eq!(run.stop, ExploreStop::Target, "{run:?}");
+        let (cov, step) = run.at_target.unwrap();
+        assert_eq!(step, run.steps);
+        assert!(run.accuracy[step] >= 0.95);
+        assert!(
+            run.accuracy[..step].iter().all(|&a| a < 0.95),
+            "{:?}",
+            run.accuracy
+        );
+        assert_eq!(cov, run.coverage[step]);
+        // Before any move the whole-map accuracy is the free share plus what was seen.
+        let wrong = truth.data.iter().filter(|&&c| c != Class::Free).count() as f64;
+        assert!(run.accuracy[0] < 1.0 - wrong / (96.0 * 96.0) + 0.06);
     }
 
     #[test]

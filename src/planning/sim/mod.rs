@@ -21,8 +21,8 @@ pub mod navigation;
 pub mod sensing;
 
 pub use exploration::{
-    simulate_exploration, ExploreAnswer, ExplorePlanner, ExploreQuery, ExploreRun,
-    ExploreSimConfig, ExploreStop, LocalExplorer,
+    fly, simulate_exploration, ExploreAnswer, ExplorePlanner, ExploreQuery, ExploreRun,
+    ExploreSimConfig, ExploreStop, LocalExplorer, DEFAULT_FLIGHT_STEP,
 };
 pub use metrics::{composite, coverage, map_accuracy};
 pub use motion::{advance, move_blocker, MoveRule, StepOutcome, StopReason};
@@ -156,6 +156,10 @@ mod tests {
                     ..Default::default()
                 },
                 max_step: rng.random_range(0..20),
+                horizon: [
+                    crate::planning::navigate::Horizon::All,
+                    crate::planning::navigate::Horizon::FovRings(rng.random_range(0..5)),
+                ][rng.random_range(0..2)],
             };
             let unc: Vec<f32> = (0..w * h).map(|_| rng.random()).collect();
             let input = CostmapInput {

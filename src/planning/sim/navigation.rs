@@ -16,7 +16,7 @@ use crate::grid::{Class, ClassMap};
 use crate::planning::cell::{check_map, move_len, Cell};
 use crate::planning::costmap::{CostmapParams, UnknownPolicy};
 use crate::planning::error::PlanError;
-use crate::planning::navigate::{navigate_step, NavigateParams};
+use crate::planning::navigate::{navigate_step, Horizon, NavigateParams};
 
 /// What the loop asks for at each step.
 #[derive(Debug, Clone, Copy)]
@@ -29,6 +29,8 @@ pub struct NavQuery<'a> {
     pub policy: UnknownPolicy,
     /// Most moves of the leg.
     pub max_step: usize,
+    /// How far past the observed cells a predictive leg may go.
+    pub horizon: Horizon,
 }
 
 /// Obtains one step's plan.
@@ -74,6 +76,7 @@ impl NavigatePlanner for LocalNavigator<'_> {
                 ..self.costmap
             },
             max_step: q.max_step,
+            horizon: q.horizon,
         };
         match navigate_step(&input, q.robot, q.goal, &params) {
             Ok(d) => Ok(Some(d.path.cells[..=d.waypoint_index].to_vec())),
@@ -89,6 +92,8 @@ pub struct NavSimConfig {
     pub policy: UnknownPolicy,
     /// Most moves per step.
     pub max_step: usize,
+    /// How far past the observed cells a predictive step may go.
+    pub horizon: Horizon,
     pub footprint: usize,
     /// Step cap per run.
     pub max_steps: usize,
@@ -99,6 +104,7 @@ impl Default for NavSimConfig {
         NavSimConfig {
             policy: UnknownPolicy::Free,
             max_step: NavigateParams::default().max_step,
+            horizon: Horizon::All,
             footprint: DEFAULT_FOOTPRINT,
             max_steps: 500,
         }
@@ -191,6 +197,7 @@ pub async fn simulate_navigation<P: NavigatePlanner>(
             goal,
             policy,
             max_step: cfg.max_step,
+            horizon: cfg.horizon,
         };
         let mut leg = planner.plan(&ask(policy)).await?;
         if leg.is_none() && policy.uses_prediction() {
@@ -329,6 +336,62 @@ mod tests {
             &mut blind
         ))
         .is_err());
+    }
+
+    #[test]
+    fn wider_horizons_need_no_more_steps_and_a_blind_guess_meets_surprises() {
+        let truth = rooms_and_corridor();
+        let (start, goal) = (Cell::new(40, 60), Cell::new(40, 170));
+        let cfg = |horizon| NavSimConfig {
+            policy: UnknownPolicy::Predicted,
+            max_step: 10_000,
+            horizon,
+            ..Default::default()
+        };
+        let horizons = [
+            Horizon::FovRings(1),
+            Horizon::FovRings(2),
+            Horizon::FovRings(3),
+            Horizon::All,
+        ];
+        let mut steps = vec![];
+        for h in horizons {
+            let mut seer = LocalNavigator {
+                costmap: CostmapParams::default(),
+                predict: Some(Box::new(oracle(&truth))),
+            };
+            let run = ready(simulate_navigation(&truth, start, goal, &cfg(h), &mut seer)).unwrap();
+            assert!(run.reached() && run.surprises == 0, "{h}: {run:?}");
+            // Every leg ends within the horizon of what was observed when it began: with k
+            // rings the robot is never more than 16 k + 24 px (half the footprint) from the
+            // previous step end.
+            if let Some(reach) = h.reach() {
+                for w in run.waypoints.windows(2) {
+                    let d = w[0].x.abs_diff(w[1].x).max(w[0].y.abs_diff(w[1].y));
+                    assert!(d <= reach + 24, "{h}: leg {w:?}");
+                }
+            }
+            steps.push(run.steps);
+        }
+        assert!(steps.windows(2).all(|s| s[1] <= s[0]), "{steps:?}");
+        assert!(steps[0] > steps[3], "{steps:?}");
+        // A predictor that sees no walls at all: the robot runs into the wall it did not see
+        // coming, stops before it, senses it and still arrives.
+        let open = ClassMap::filled(224, 224, Class::Free);
+        let mut guess = LocalNavigator {
+            costmap: CostmapParams::default(),
+            predict: Some(Box::new(oracle(&open))),
+        };
+        let run = ready(simulate_navigation(
+            &truth,
+            start,
+            goal,
+            &cfg(Horizon::FovRings(2)),
+            &mut guess,
+        ))
+        .unwrap();
+        assert!(run.reached() && run.surprises > 0, "{run:?}");
+        assert!(run.route.iter().all(|c| truth.get(c.x, c.y) == Class::Free));
     }
 
     #[test]

@@ -12,7 +12,7 @@ use crate::inference::{self, Spread, Timings, UncertaintyParams};
 use crate::mapio::{encode, MaskSpec};
 use crate::planning::{
     explore_step, navigate_on, Cell, Costmap, CostmapInput, CostmapParams, ExploreAlgorithm,
-    ExploreParams, ExploreState, NavigateParams, UnknownPolicy,
+    ExploreParams, ExploreState, NavigateParams, Point, UnknownPolicy,
 };
 use crate::server::error::{ApiError, ErrorBody};
 use crate::server::extract::Body;
@@ -44,6 +44,18 @@ impl Frame {
         match self.coords {
             Coords::Image => c,
             Coords::Grid => Cell::new(c.x, self.height - 1 - c.y),
+        }
+    }
+
+    /// A continuous point between the request's frame and the image: the same row flip as for
+    /// cells, its own inverse.
+    fn flip_point(&self, p: Point) -> Point {
+        match self.coords {
+            Coords::Image => p,
+            Coords::Grid => Point {
+                x: p.x,
+                y: self.height as f64 - 1.0 - p.y,
+            },
         }
     }
 }
@@ -130,8 +142,10 @@ pub async fn navigate(State(st): State<SharedState>, body: Body) -> Response {
                 ..given
             },
             max_step: req.max_step.unwrap_or(NavigateParams::default().max_step),
+            horizon: req.horizon.unwrap_or_default(),
         };
         params.costmap.validate()?;
+        params.horizon.validate()?;
         let (predicted, uncertainty, timings) = if use_prediction {
             let spread = matches!(policy, UnknownPolicy::PredictedWithPenalty { .. })
                 .then_some(Spread::Unobserved(unc));
@@ -221,6 +235,8 @@ pub async fn explore(State(st): State<SharedState>, body: Body) -> Response {
                 .variance_quantile
                 .map(narrow)
                 .unwrap_or(defaults.variance_quantile),
+            u2_rule: req.u2_rule.unwrap_or(defaults.u2_rule),
+            motion: req.motion.unwrap_or(defaults.motion),
             ..defaults
         };
         let explored = km.known().to_vec();
@@ -228,7 +244,11 @@ pub async fn explore(State(st): State<SharedState>, body: Body) -> Response {
             known: km.classes,
             explored,
             robots,
-            prev_centres: req.prev_centres,
+            prev_centres: req
+                .prev_centres
+                .iter()
+                .map(|&p| frame.flip_point(p))
+                .collect(),
             phase: req.phase,
             variance: None,
         };
@@ -248,7 +268,7 @@ pub async fn explore(State(st): State<SharedState>, body: Body) -> Response {
         let explored = known.iter().filter(|&&k| k).count() as f64 / known.len().max(1) as f64;
         let resp = ExploreResponse {
             targets: d.targets.iter().map(|&c| frame.to_request(c)).collect(),
-            centres: d.centres,
+            centres: d.centres.iter().map(|&p| frame.flip_point(p)).collect(),
             assignment: d.assignment,
             stabilised: d.stabilised,
             done: d.done,

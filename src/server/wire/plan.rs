@@ -11,13 +11,14 @@ use utoipa::ToSchema;
 
 use super::map::{MapRequest, TimingsMs};
 use crate::planning::costmap::{MAX_COST_FACTOR, MAX_INFLATION_RADIUS};
+use crate::planning::navigate::MAX_FOV_RINGS;
 use crate::planning::{
-    AssignDistance, Cell, CostmapParams, ExploreAlgorithm, ExplorePhase, Point, UnknownPolicy,
-    WaypointLimit,
+    AssignDistance, Cell, CostmapParams, ExploreAlgorithm, ExplorePhase, Horizon, Motion, Point,
+    U2Rule, UnknownPolicy, WaypointLimit,
 };
 
-/// Which way `y` runs in the request's cells: `image` (row 0 at the top, the default) or
-/// `grid` (ROS OccupancyGrid rows, row 0 at the bottom).
+/// Which way `y` runs in the request's cells and centres, in and out: `image` (row 0 at the
+/// top, the default) or `grid` (ROS OccupancyGrid rows, row 0 at the bottom).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Coords {
@@ -83,6 +84,14 @@ pub struct NavigateRequest {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 1)]
     pub max_step: Option<usize>,
+    /// How far past the observed cells a predictive step may go: `{"fov_rings": k}` trusts
+    /// predicted-free cells within k = 1..3 rings of 16 px patches of an observed cell (the
+    /// paper's 1.17x, 1.40x, 1.75x FoV expansions), `"all"` (the default) every predicted-free
+    /// cell. The path is planned on the whole prediction either way; without prediction the
+    /// step ends at the observed frontier and this is ignored.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(schema_with = horizon_schema)]
+    pub horizon: Option<Horizon>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub uncertainty: Option<UncertaintyOptions>,
     /// Return the predicted map (class colours, PNG base64).
@@ -147,6 +156,18 @@ pub struct ExploreRequest {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, exclusive_maximum = 1.0)]
     pub variance_quantile: Option<f64>,
+    /// KMeans-U2's reading of the paper's rule (default `weighted`: unexplored cells only,
+    /// weighted by their variance, so a run ends once everything is seen; `non_zero` and
+    /// `quantile` also cluster explored free cells above `variance_threshold`, default 0 and the
+    /// `variance_quantile` respectively).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(inline)]
+    pub u2_rule: Option<U2Rule>,
+    /// How the robots move (default `ground`); `aerial` robots fly over obstacles, so every cell
+    /// is reachable, robots may stand over walls and distances are straight lines.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(inline)]
+    pub motion: Option<Motion>,
     /// Robot-to-target cost (default euclidean).
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(schema_with = distance_schema)]
@@ -319,6 +340,27 @@ fn strings(values: &[&str]) -> ObjectBuilder {
 
 fn distance_schema() -> Schema {
     super::nullable(strings(&["euclidean", "path_length"]))
+}
+
+/// `{"fov_rings": 1..3}` or `"all"`.
+fn horizon_schema() -> Schema {
+    let rings = ObjectBuilder::new()
+        .schema_type(SchemaType::new(Type::Object))
+        .property(
+            "fov_rings",
+            ObjectBuilder::new()
+                .schema_type(SchemaType::new(Type::Integer))
+                .minimum(Some(1.0))
+                .maximum(Some(f64::from(MAX_FOV_RINGS))),
+        )
+        .required("fov_rings")
+        .additional_properties(Some(
+            utoipa::openapi::schema::AdditionalProperties::FreeForm(false),
+        ));
+    let all = OneOfBuilder::new()
+        .item(RefOr::T(rings.into()))
+        .item(RefOr::T(strings(&["all"]).into()));
+    super::nullable(all)
 }
 
 fn limit_schema() -> Schema {

@@ -10,8 +10,10 @@ use crate::studies::StudyError;
 #[derive(Debug, Clone, PartialEq)]
 pub enum MapSource {
     /// The validation split (held-out buildings) of the shared data root, the default: the
-    /// default model never trained on these buildings.
-    Validation { data_root: PathBuf },
+    /// default model never trained on these buildings. With `door_gaps` the R2V plans have
+    /// their doors cut open (as a robot's sensor sees them), so their rooms connect and the
+    /// apartments join the navigation and exploration map sets.
+    Validation { data_root: PathBuf, door_gaps: bool },
     /// Any folder of 3-class colour PNGs (fitted into 224x224).
     Folder(PathBuf),
     /// `count` floor plans from the procedural generator, seeds `seed..seed + count`: licence
@@ -22,11 +24,12 @@ pub enum MapSource {
 impl MapSource {
     /// `--maps` wins over `--data`; the data root defaults to `../shared/data`, where the repo's
     /// checkout and CI find the shared maps.
-    pub fn from_args(data: Option<PathBuf>, maps: Option<PathBuf>) -> Self {
+    pub fn from_args(data: Option<PathBuf>, maps: Option<PathBuf>, door_gaps: bool) -> Self {
         match maps {
             Some(dir) => MapSource::Folder(dir),
             None => MapSource::Validation {
                 data_root: data.unwrap_or_else(|| PathBuf::from("../shared/data")),
+                door_gaps,
             },
         }
     }
@@ -36,9 +39,14 @@ impl MapSource {
 
     pub fn describe(&self) -> String {
         match self {
-            MapSource::Validation { data_root } => {
-                format!("validation split of {}", data_root.display())
-            }
+            MapSource::Validation {
+                data_root,
+                door_gaps,
+            } => format!(
+                "validation split of {} (R2V doors {})",
+                data_root.display(),
+                if *door_gaps { "open" } else { "closed" }
+            ),
             MapSource::Folder(d) => format!("folder {}", d.display()),
             MapSource::Procgen { count, seed } => {
                 format!("{count} generated floor plans (seeds from {seed})")
@@ -50,9 +58,16 @@ impl MapSource {
     /// subset a study takes independent of it).
     pub fn load(&self) -> Result<Vec<MapSample>, StudyError> {
         let mut maps = match self {
-            MapSource::Validation { data_root } => {
-                Dataset::load(data_root, &LoadOptions::validation())?
-            }
+            MapSource::Validation {
+                data_root,
+                door_gaps,
+            } => Dataset::load(
+                data_root,
+                &LoadOptions {
+                    r2v_door_gaps: *door_gaps,
+                    ..LoadOptions::validation()
+                },
+            )?,
             MapSource::Folder(dir) => folder::load(dir, Source::Folder, Licence::Generated, None)?,
             MapSource::Procgen { count, seed } => {
                 let params = crate::procgen::GeneratorParams::default();

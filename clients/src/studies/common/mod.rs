@@ -7,6 +7,7 @@ mod maps;
 mod region;
 mod requests;
 mod results;
+mod stats;
 
 pub use maps::{spread, MapSource};
 pub use region::{free_connectivity, largest_free_region};
@@ -14,6 +15,7 @@ pub use requests::{decode_classes, decode_rgb, known_request, masked_request, re
 pub use results::{
     cells_from_field, cells_to_field, floats_from_field, floats_to_field, ResultsCsv, RunRow,
 };
+pub use stats::{bootstrap_mean_ci, format_p, paired, wilcoxon_signed_rank, Paired};
 
 use std::path::Path;
 
@@ -70,6 +72,45 @@ pub fn mean_std(values: &[f64], digits: usize) -> String {
     }
 }
 
+/// The kind of map a map id names: its first path segment (`r2v`, `slam`, `generated`).
+pub fn source_of(map_id: &str) -> &str {
+    map_id.split('/').next().unwrap_or(map_id)
+}
+
+/// A report over all rows, then, when the rows come from more than one kind of map, the same
+/// report per kind (sorted by name), so a result is never only the pooled one.
+pub fn per_source<T: Clone>(
+    rows: &[T],
+    map_id: impl Fn(&T) -> &str,
+    render: impl Fn(&[T]) -> String,
+) -> String {
+    let mut sources: Vec<&str> = rows.iter().map(|r| source_of(map_id(r))).collect();
+    sources.sort_unstable();
+    sources.dedup();
+    let maps = |rs: &[T]| {
+        let mut ids: Vec<&str> = rs.iter().map(&map_id).collect();
+        ids.sort_unstable();
+        ids.dedup();
+        ids.len()
+    };
+    let mut s = format!("### All maps ({} maps)\n\n{}", maps(rows), render(rows));
+    if sources.len() > 1 {
+        for src in sources {
+            let subset: Vec<T> = rows
+                .iter()
+                .filter(|r| source_of(map_id(r)) == src)
+                .cloned()
+                .collect();
+            s.push_str(&format!(
+                "\n### Source `{src}` ({} maps)\n\n{}",
+                maps(&subset),
+                render(&subset)
+            ));
+        }
+    }
+    s
+}
+
 /// Writes a text file, creating its folder.
 pub fn write_text(path: &Path, text: &str) -> Result<(), StudyError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -81,6 +122,20 @@ pub fn write_text(path: &Path, text: &str) -> Result<(), StudyError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reports_are_split_by_source_when_there_are_several() {
+        let rows = ["r2v/a", "r2v/b", "slam/x/y", "r2v/a"];
+        let s = per_source(&rows, |r| r, |rs| format!("{} rows\n", rs.len()));
+        assert_eq!(
+            s,
+            "### All maps (3 maps)\n\n4 rows\n\n### Source `r2v` (2 maps)\n\n3 rows\n\n\
+             ### Source `slam` (1 maps)\n\n1 rows\n"
+        );
+        let one = per_source(&rows[..2], |r| r, |rs| format!("{}\n", rs.len()));
+        assert_eq!(one, "### All maps (2 maps)\n\n2\n");
+        assert_eq!(source_of("generated/5"), "generated");
+    }
 
     #[test]
     fn seeds_depend_on_every_part() {

@@ -2,7 +2,7 @@
 //! `/v1/plan/explore` call on the team's known map, which also returns the server's prediction.
 
 use mapmae::planning::sim::{ExploreAnswer, ExplorePlanner, ExploreQuery};
-use mapmae::planning::ExploreAlgorithm;
+use mapmae::planning::{ExploreAlgorithm, U2Rule};
 
 use crate::api::MapmaeClient;
 use crate::studies::common::{decode_classes, known_request};
@@ -16,6 +16,8 @@ const ENDPOINT: &str = "/v1/plan/explore";
 pub struct HttpExplorer<'a> {
     pub client: &'a MapmaeClient,
     pub algorithm: ExploreAlgorithm,
+    /// KMeans-U2's reading of the paper's rule (sent only for KMeans-U2).
+    pub u2_rule: U2Rule,
     pub seed: u64,
 }
 
@@ -38,6 +40,8 @@ impl ExplorePlanner for HttpExplorer<'_> {
             variance_quantile: None,
             distance: None,
             uncertainty: None,
+            u2_rule: (self.algorithm == ExploreAlgorithm::KMeansU2).then_some(self.u2_rule),
+            motion: Some(q.motion),
         };
         let reply = plan_api::explore(self.client, &body).await?;
         let png = reply.prediction_png.as_deref().ok_or(StudyError::Reply {

@@ -34,6 +34,20 @@
 //! Starts: per (map, run) a seeded base cell in the largest connected free region and the other
 //! robots on distinct free cells of that region within 16 px of it (a team deployed together);
 //! the same starts and k-means seed for every algorithm.
+//!
+//! **Aerial** (`sim.motion = Motion::Aerial`, the paper's protocol and the default of
+//! `mapmae-explore`): the robots fly straight lines over obstacles, `sim.flight_step` pixels a
+//! step (see `planning::sim::exploration`), never sharing a cell, and sense their 48x48
+//! footprint at the end of each step; the team's observations are merged. Starts are random
+//! distinct cells anywhere in the map, except that Lawnmower robots start at the start of their
+//! scanlines ([`aerial_starts`]). The room's area (the map) is known beforehand, so coverage is
+//! the observed share of the whole map, and the result is the coverage at which the prediction
+//! of the whole map first reaches 95 % accuracy; runs stop there. Connectivity does not matter
+//! to a flying team, so every map with enough free space is used.
+//!
+//! KMeans-U2 runs once per reading of the paper's rule in [`ExploreConfig::u2_rules`]
+//! (`planning::U2Rule`), each its own strategy in the tables ([`Strategy`]). Independent runs
+//! go to the server [`ExploreConfig::concurrency`] at a time, so its engine batches them.
 
 mod http;
 mod report;
@@ -41,19 +55,21 @@ mod starts;
 
 pub use http::HttpExplorer;
 pub use report::{accuracy_vs_coverage, markdown};
-pub use starts::{start_cells, usable};
+pub use starts::{aerial_starts, start_cells, usable};
 
 use std::collections::HashSet;
 use std::path::PathBuf;
 
 use crate::dataset::MapSample;
+use futures::stream::{self, StreamExt};
 use mapmae::grid::ClassMap;
 use mapmae::planning::sim::{simulate_exploration, ExploreRun, ExploreSimConfig};
-use mapmae::planning::{Cell, ExploreAlgorithm};
+use mapmae::planning::{Cell, ExploreAlgorithm, Motion, U2Rule};
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    cells_to_field, derive_seed, floats_to_field, progress, write_text, ResultsCsv, RunRow,
+    cells_to_field, derive_seed, floats_to_field, per_source, progress, write_text, ResultsCsv,
+    RunRow,
 };
 use super::StudyError;
 use crate::api::MapmaeClient;
@@ -85,6 +101,58 @@ pub fn paper_name(a: ExploreAlgorithm) -> &'static str {
     }
 }
 
+/// One row of the tables: an algorithm and, for KMeans-U2, its reading of the rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Strategy {
+    pub algorithm: ExploreAlgorithm,
+    pub u2_rule: U2Rule,
+}
+
+impl Strategy {
+    pub fn plain(algorithm: ExploreAlgorithm) -> Self {
+        Strategy {
+            algorithm,
+            u2_rule: U2Rule::default(),
+        }
+    }
+
+    fn is_u2(self) -> bool {
+        self.algorithm == ExploreAlgorithm::KMeansU2
+    }
+
+    /// The CSV name: the API name, KMeans-U2's non-default readings suffixed
+    /// (`kmeans_u2_non_zero`).
+    pub fn name(self) -> String {
+        match (self.is_u2(), self.u2_rule) {
+            (true, U2Rule::NonZero) => "kmeans_u2_non_zero".into(),
+            (true, U2Rule::Quantile) => "kmeans_u2_quantile".into(),
+            _ => api_name(self.algorithm).into(),
+        }
+    }
+
+    /// The table name (`KMeans-U2 (non-zero)`).
+    pub fn label(self) -> String {
+        match (self.is_u2(), self.u2_rule) {
+            (true, U2Rule::NonZero) => "KMeans-U2 (non-zero)".into(),
+            (true, U2Rule::Quantile) => "KMeans-U2 (quantile)".into(),
+            (true, U2Rule::Weighted) => "KMeans-U2 (weighted)".into(),
+            _ => paper_name(self.algorithm).into(),
+        }
+    }
+}
+
+/// `weighted`, `non_zero` (or `non-zero`) or `quantile`.
+pub fn parse_u2_rule(s: &str) -> Result<U2Rule, StudyError> {
+    match s.trim() {
+        "weighted" => Ok(U2Rule::Weighted),
+        "non_zero" | "non-zero" | "nonzero" => Ok(U2Rule::NonZero),
+        "quantile" => Ok(U2Rule::Quantile),
+        _ => Err(StudyError::invalid(format!(
+            "unknown KMeans-U2 rule `{s}`: use weighted, non_zero or quantile"
+        ))),
+    }
+}
+
 pub fn parse_algorithm(s: &str) -> Result<ExploreAlgorithm, StudyError> {
     ALGORITHMS
         .iter()
@@ -100,6 +168,10 @@ pub fn parse_algorithm(s: &str) -> Result<ExploreAlgorithm, StudyError> {
 #[derive(Debug, Clone)]
 pub struct ExploreConfig {
     pub algorithms: Vec<ExploreAlgorithm>,
+    /// KMeans-U2 runs once per rule, in this order.
+    pub u2_rules: Vec<U2Rule>,
+    /// Runs in flight at once.
+    pub concurrency: usize,
     /// Runs (start sets) per map.
     pub runs: usize,
     pub robots: usize,
@@ -119,6 +191,8 @@ impl Default for ExploreConfig {
     fn default() -> Self {
         ExploreConfig {
             algorithms: ALGORITHMS.to_vec(),
+            u2_rules: vec![U2Rule::default()],
+            concurrency: 4,
             runs: 10,
             robots: 3,
             sim: ExploreSimConfig {
@@ -164,6 +238,44 @@ pub struct ExploreRow {
     pub accuracy_curve: String,
 }
 
+impl ExploreConfig {
+    /// The table rows: each algorithm, KMeans-U2 once per rule.
+    pub fn strategies(&self) -> Vec<Strategy> {
+        self.algorithms
+            .iter()
+            .flat_map(|&algorithm| {
+                let rules = if algorithm == ExploreAlgorithm::KMeansU2 {
+                    self.u2_rules.clone()
+                } else {
+                    vec![U2Rule::default()]
+                };
+                rules
+                    .into_iter()
+                    .map(move |u2_rule| Strategy { algorithm, u2_rule })
+            })
+            .collect()
+    }
+
+    /// The team's starts for one run of `strategy` (module docs).
+    pub fn starts(
+        &self,
+        truth: &ClassMap,
+        strategy: Strategy,
+        seed: u64,
+    ) -> Result<Vec<Cell>, StudyError> {
+        match self.sim.motion {
+            Motion::Ground => start_cells(truth, self.robots, seed),
+            Motion::Aerial => aerial_starts(
+                truth,
+                self.robots,
+                self.sim.footprint,
+                strategy.algorithm,
+                seed,
+            ),
+        }
+    }
+}
+
 impl RunRow for ExploreRow {
     fn key(&self) -> String {
         run_key(&self.map_id, self.run, &self.algorithm)
@@ -179,13 +291,14 @@ pub async fn run_one(
     client: &MapmaeClient,
     truth: &ClassMap,
     starts: &[Cell],
-    algorithm: ExploreAlgorithm,
+    strategy: Strategy,
     seed: u64,
     cfg: &ExploreConfig,
 ) -> Result<ExploreRun, StudyError> {
     let mut planner = HttpExplorer {
         client,
-        algorithm,
+        algorithm: strategy.algorithm,
+        u2_rule: strategy.u2_rule,
         seed,
     };
     simulate_exploration(truth, starts, &cfg.sim, &mut planner).await
@@ -210,10 +323,13 @@ pub async fn run(
     maps: &[MapSample],
     cfg: &ExploreConfig,
 ) -> Result<ExploreReport, StudyError> {
-    if cfg.algorithms.is_empty() || cfg.runs == 0 {
+    if cfg.algorithms.is_empty() || cfg.runs == 0 || cfg.concurrency == 0 {
         return Err(StudyError::invalid(
-            "need at least one algorithm and one run",
+            "need at least one algorithm, one run and a concurrency of at least 1",
         ));
+    }
+    if cfg.algorithms.contains(&ExploreAlgorithm::KMeansU2) && cfg.u2_rules.is_empty() {
+        return Err(StudyError::invalid("KMeans-U2 needs at least one rule"));
     }
     if !(cfg.sim.target > 0.0 && cfg.sim.target <= 1.0) {
         return Err(StudyError::invalid(format!(
@@ -239,47 +355,57 @@ pub async fn run(
     }
     let csv_path = cfg.out_dir.join("explore.csv");
     let mut csv = ResultsCsv::<ExploreRow>::open(&csv_path)?;
-    let total = kept.len() * cfg.runs * cfg.algorithms.len();
+    let strategies = cfg.strategies();
+    let total = kept.len() * cfg.runs * strategies.len();
     let pb = progress(total, "explore", cfg.quiet);
     let mut wanted = HashSet::new();
     let mut ran = 0;
+    let mut todo = Vec::new();
     for m in &kept {
         for run in 0..cfg.runs {
             let seed = derive_seed(cfg.seed, &[&m.id, &run.to_string()]);
-            let starts = start_cells(&m.map, cfg.robots, seed)?;
-            for &alg in &cfg.algorithms {
-                let key = run_key(&m.id, run, api_name(alg));
+            for &strategy in &strategies {
+                let key = run_key(&m.id, run, &strategy.name());
                 wanted.insert(key.clone());
                 if csv.contains(&key) {
                     pb.inc(1);
-                    continue;
+                } else {
+                    todo.push((*m, run, seed, strategy, cfg.starts(&m.map, strategy, seed)?));
                 }
-                pb.set_message(format!("{} run {run} {}", m.id, api_name(alg)));
-                let o = run_one(client, &m.map, &starts, alg, seed, cfg).await?;
-                csv.append(ExploreRow {
-                    map_id: m.id.clone(),
-                    run,
-                    algorithm: api_name(alg).into(),
-                    seed,
-                    starts: cells_to_field(&starts),
-                    steps: o.steps,
-                    stop: o.stop.as_str().into(),
-                    reached: o.at_target.is_some(),
-                    coverage_at_target: o.at_target.map(|t| t.0),
-                    steps_at_target: o.at_target.map(|t| t.1),
-                    coverage_at_target_inside: o.at_target_inside.map(|t| t.0),
-                    steps_at_target_inside: o.at_target_inside.map(|t| t.1),
-                    initial_coverage: o.coverage.first().copied().unwrap_or(0.0),
-                    initial_accuracy: o.accuracy.first().copied().unwrap_or(0.0),
-                    final_coverage: o.coverage.last().copied().unwrap_or(0.0),
-                    final_accuracy: o.accuracy.last().copied().unwrap_or(0.0),
-                    coverage_curve: floats_to_field(&o.coverage),
-                    accuracy_curve: floats_to_field(&o.accuracy),
-                })?;
-                ran += 1;
-                pb.inc(1);
             }
         }
+    }
+    let mut runs = stream::iter(todo)
+        .map(|(m, run, seed, strategy, starts)| async move {
+            let o = run_one(client, &m.map, &starts, strategy, seed, cfg).await;
+            (m, run, seed, strategy, starts, o)
+        })
+        .buffer_unordered(cfg.concurrency);
+    while let Some((m, run, seed, strategy, starts, o)) = runs.next().await {
+        let o = o?;
+        pb.set_message(format!("{} run {run} {}", m.id, strategy.name()));
+        csv.append(ExploreRow {
+            map_id: m.id.clone(),
+            run,
+            algorithm: strategy.name(),
+            seed,
+            starts: cells_to_field(&starts),
+            steps: o.steps,
+            stop: o.stop.as_str().into(),
+            reached: o.at_target.is_some(),
+            coverage_at_target: o.at_target.map(|t| t.0),
+            steps_at_target: o.at_target.map(|t| t.1),
+            coverage_at_target_inside: o.at_target_inside.map(|t| t.0),
+            steps_at_target_inside: o.at_target_inside.map(|t| t.1),
+            initial_coverage: o.coverage.first().copied().unwrap_or(0.0),
+            initial_accuracy: o.accuracy.first().copied().unwrap_or(0.0),
+            final_coverage: o.coverage.last().copied().unwrap_or(0.0),
+            final_accuracy: o.accuracy.last().copied().unwrap_or(0.0),
+            coverage_curve: floats_to_field(&o.coverage),
+            accuracy_curve: floats_to_field(&o.accuracy),
+        })?;
+        ran += 1;
+        pb.inc(1);
     }
     pb.finish_and_clear();
     let rows: Vec<ExploreRow> = csv
@@ -288,7 +414,11 @@ pub async fn run(
         .filter(|r| wanted.contains(&r.key()))
         .cloned()
         .collect();
-    let mut md = markdown(&rows, &cfg.algorithms, cfg.sim.target);
+    let mut md = per_source(
+        &rows,
+        |r| &r.map_id,
+        |rs| markdown(rs, &strategies, cfg.sim.target, cfg.seed),
+    );
     if !skipped_maps.is_empty() {
         md.push_str(&format!(
             "\n{} map(s) skipped: free region under {} px or under {:.0} % of the free space.\n",
@@ -320,5 +450,28 @@ mod tests {
             assert_eq!(parse_algorithm(paper_name(a)).unwrap(), a);
         }
         assert!(parse_algorithm("frontier").is_err());
+        assert_eq!(parse_u2_rule("non-zero").unwrap(), U2Rule::NonZero);
+        assert!(parse_u2_rule("entropy?").is_err());
+    }
+
+    #[test]
+    fn kmeans_u2_runs_once_per_rule_under_its_own_name() {
+        let cfg = ExploreConfig {
+            algorithms: vec![ExploreAlgorithm::KMeansU, ExploreAlgorithm::KMeansU2],
+            u2_rules: vec![U2Rule::Weighted, U2Rule::NonZero, U2Rule::Quantile],
+            ..ExploreConfig::default()
+        };
+        let names: Vec<String> = cfg.strategies().iter().map(|s| s.name()).collect();
+        assert_eq!(
+            names,
+            [
+                "kmeans_u",
+                "kmeans_u2",
+                "kmeans_u2_non_zero",
+                "kmeans_u2_quantile"
+            ]
+        );
+        let labels: Vec<String> = cfg.strategies().iter().map(|s| s.label()).collect();
+        assert_eq!(labels[3], "KMeans-U2 (quantile)");
     }
 }

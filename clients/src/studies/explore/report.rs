@@ -2,22 +2,24 @@
 
 use std::path::PathBuf;
 
-use mapmae::planning::ExploreAlgorithm;
+use mapmae::planning::{ExploreAlgorithm, Motion};
 
-use super::{api_name, paper_name, ExploreConfig, ExploreRow};
+use super::{ExploreConfig, ExploreRow, Strategy};
 use crate::scoring::summarize;
-use crate::studies::common::{floats_from_field, markdown_table};
+use crate::studies::common::{
+    derive_seed, floats_from_field, format_p, markdown_table, mean_std, paired,
+};
 use crate::studies::plot::{histogram_panels, line_chart, save_png, HistPanel, Series, SERIES};
 use crate::studies::StudyError;
 
 fn target_table(
     rows: &[ExploreRow],
-    algorithms: &[ExploreAlgorithm],
+    strategies: &[Strategy],
     at: impl Fn(&ExploreRow) -> (Option<f64>, Option<usize>),
 ) -> String {
     let mut table = Vec::new();
-    for &a in algorithms {
-        let rs: Vec<&ExploreRow> = rows.iter().filter(|r| r.algorithm == api_name(a)).collect();
+    for &a in strategies {
+        let rs: Vec<&ExploreRow> = rows.iter().filter(|r| r.algorithm == a.name()).collect();
         let cov: Vec<f64> = rs.iter().filter_map(|r| at(r).0).collect();
         let steps: Vec<f64> = rs
             .iter()
@@ -41,7 +43,7 @@ fn target_table(
             Err(_) => ("-".into(), "-".into()),
         };
         table.push(vec![
-            paper_name(a).to_string(),
+            a.label(),
             rs.len().to_string(),
             format!("{}", cov.len()),
             median,
@@ -73,24 +75,104 @@ fn target_table(
     )
 }
 
-/// The summary tables: per algorithm, the coverage (and steps) at which the accuracy first
+/// The summary tables: per strategy, the coverage (and steps) at which the accuracy first
 /// reached the target, over the runs that reached it, plus how the other runs ended; first
-/// over all pixels, then over the building only.
-pub fn markdown(rows: &[ExploreRow], algorithms: &[ExploreAlgorithm], target: f64) -> String {
+/// over all pixels, then over the building only; then the paired comparisons (bootstrap
+/// intervals seeded from `seed`).
+pub fn markdown(rows: &[ExploreRow], strategies: &[Strategy], target: f64, seed: u64) -> String {
     let pct = target * 100.0;
     let mut s = format!(
         "Coverage at which the predicted map first reaches {pct:.0} % pixel accuracy over all \
          pixels (lower is better), over the runs that reached it:\n\n"
     );
-    s.push_str(&target_table(rows, algorithms, |r| {
+    s.push_str(&target_table(rows, strategies, |r| {
         (r.coverage_at_target, r.steps_at_target)
     }));
     s.push_str(
         "\nThe same with the accuracy taken over the building only (non-outside pixels):\n\n",
     );
-    s.push_str(&target_table(rows, algorithms, |r| {
+    s.push_str(&target_table(rows, strategies, |r| {
         (r.coverage_at_target_inside, r.steps_at_target_inside)
     }));
+    s.push_str(&paired_table(rows, strategies, seed));
+    s
+}
+
+/// Each strategy against Lawnmower, and each KMeans-U2 reading against KMeans-U, paired by
+/// (map, run) over the runs where both reached the target over all pixels.
+fn paired_table(rows: &[ExploreRow], strategies: &[Strategy], seed: u64) -> String {
+    let find = |a: Strategy| strategies.iter().copied().find(|s| *s == a);
+    let base_lm = find(Strategy::plain(ExploreAlgorithm::Lawnmower));
+    let base_u = find(Strategy::plain(ExploreAlgorithm::KMeansU));
+    let mut pairs = Vec::new();
+    for &st in strategies {
+        for base in [base_lm, base_u].into_iter().flatten() {
+            let wanted = base.algorithm == ExploreAlgorithm::Lawnmower
+                || st.algorithm == ExploreAlgorithm::KMeansU2;
+            if st != base && wanted {
+                pairs.push((st, base));
+            }
+        }
+    }
+    let mut table = Vec::new();
+    for (st, base) in pairs {
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        for r in rows.iter().filter(|r| r.algorithm == st.name()) {
+            let other = rows
+                .iter()
+                .find(|o| o.algorithm == base.name() && o.map_id == r.map_id && o.run == r.run);
+            if let (Some(x), Some(y)) = (
+                r.coverage_at_target,
+                other.and_then(|o| o.coverage_at_target),
+            ) {
+                a.push(x);
+                b.push(y);
+            }
+        }
+        let cmp = paired(
+            &a,
+            &b,
+            derive_seed(seed, &["explore", &st.name(), &base.name()]),
+        );
+        table.push(match cmp {
+            Some(c) => vec![
+                format!("{} - {}", st.label(), base.label()),
+                c.n.to_string(),
+                mean_std(&a, 3),
+                mean_std(&b, 3),
+                format!("{:+.3} ({:+.3} to {:+.3})", c.mean_diff, c.ci.0, c.ci.1),
+                c.p_value.map_or("-".into(), format_p),
+            ],
+            None => vec![
+                format!("{} - {}", st.label(), base.label()),
+                "0".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+            ],
+        });
+    }
+    if table.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from(
+        "\nPaired by map and start set over the runs where both reached the target over all \
+         pixels (coverage at the target; 95 % bootstrap interval of the mean difference; \
+         two-sided Wilcoxon signed-rank p):\n\n",
+    );
+    s.push_str(&markdown_table(
+        &[
+            "Comparison",
+            "Runs",
+            "Coverage",
+            "Baseline coverage",
+            "Mean difference (95 % CI)",
+            "Wilcoxon p",
+        ],
+        &table,
+    ));
     s
 }
 
@@ -137,14 +219,14 @@ pub(super) fn write_figures(
         ("explore_hist_inside.png", "BUILDING ONLY", true),
     ] {
         let panels: Vec<HistPanel> = cfg
-            .algorithms
+            .strategies()
             .iter()
             .enumerate()
             .map(|(i, &a)| HistPanel {
-                label: paper_name(a).into(),
+                label: a.label(),
                 values: rows
                     .iter()
-                    .filter(|r| r.algorithm == api_name(a))
+                    .filter(|r| r.algorithm == a.name())
                     .filter_map(|r| {
                         if inside {
                             r.coverage_at_target_inside
@@ -163,7 +245,10 @@ pub(super) fn write_figures(
                     "COVERAGE AT {:.0}% ACCURACY ({what})",
                     cfg.sim.target * 100.0
                 ),
-                "COVERAGE (FRACTION OF NON-OUTSIDE PIXELS OBSERVED)",
+                match cfg.sim.motion {
+                    Motion::Aerial => "COVERAGE (FRACTION OF THE MAP OBSERVED)",
+                    Motion::Ground => "COVERAGE (FRACTION OF NON-OUTSIDE PIXELS OBSERVED)",
+                },
                 &panels,
                 0.0,
                 1.0,
@@ -175,13 +260,13 @@ pub(super) fn write_figures(
     }
     let levels: Vec<f64> = (0..=40).map(|i| i as f64 / 40.0).collect();
     let series: Vec<Series> = cfg
-        .algorithms
+        .strategies()
         .iter()
         .enumerate()
         .map(|(i, &a)| {
-            let rs: Vec<&ExploreRow> = rows.iter().filter(|r| r.algorithm == api_name(a)).collect();
+            let rs: Vec<&ExploreRow> = rows.iter().filter(|r| r.algorithm == a.name()).collect();
             Series {
-                label: paper_name(a).into(),
+                label: a.label(),
                 points: accuracy_vs_coverage(&rs, &levels),
                 colour: SERIES[i % SERIES.len()],
             }
@@ -212,6 +297,13 @@ pub(super) fn write_figures(
 mod tests {
     use super::*;
     use crate::studies::explore::ALGORITHMS;
+
+    fn plain(n: usize) -> Vec<Strategy> {
+        ALGORITHMS[..n]
+            .iter()
+            .map(|&a| Strategy::plain(a))
+            .collect()
+    }
 
     fn row(alg: &str, cov: Option<f64>, stop: &str, curve: (&str, &str)) -> ExploreRow {
         ExploreRow {
@@ -244,7 +336,7 @@ mod tests {
             row("lawnmower", None, "cap", ("", "")),
             row("kmeans_u", None, "done", ("", "")),
         ];
-        let md = markdown(&rows, &ALGORITHMS[..2], 0.95);
+        let md = markdown(&rows, &plain(2), 0.95, 0);
         assert!(
             md.contains("| Lawnmower | 3 | 2 | 0.700 | 0.700 | 0.100 (0.650-0.750)"),
             "{md}"
@@ -254,6 +346,45 @@ mod tests {
         assert!(md.contains("| 1 / 0 / 0 |"));
         // The building-only table has its own coverages (0.7 and 0.5 here).
         assert!(md.contains("| Lawnmower | 3 | 2 | 0.600 | 0.600 |"), "{md}");
+    }
+
+    #[test]
+    fn strategies_are_paired_with_lawnmower_and_kmeans_u_by_map_and_run() {
+        let at = |alg: &str, run: usize, cov: Option<f64>| ExploreRow {
+            run,
+            ..row(alg, cov, "target", ("", ""))
+        };
+        let rows = vec![
+            at("lawnmower", 0, Some(0.8)),
+            at("lawnmower", 1, Some(0.95)),
+            at("lawnmower", 2, None),
+            at("kmeans_u", 0, Some(0.6)),
+            at("kmeans_u", 1, Some(0.7)),
+            at("kmeans_u", 2, Some(0.5)),
+            at("kmeans_u2", 0, Some(0.5)),
+        ];
+        let strategies = [
+            Strategy::plain(ExploreAlgorithm::Lawnmower),
+            Strategy::plain(ExploreAlgorithm::KMeansU),
+            Strategy::plain(ExploreAlgorithm::KMeansU2),
+        ];
+        let md = markdown(&rows, &strategies, 0.95, 0);
+        // Run 2 has no Lawnmower result, so 2 pairs: -0.2 and -0.25.
+        assert!(
+            md.contains("| KMeans-U - Lawnmower | 2 | 0.650 ± 0.050 | 0.875 ± 0.075 | -0.225 (-0.250 to -0.200) | 0.5000 |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| KMeans-U2 (weighted) - Lawnmower | 1 |"),
+            "{md}"
+        );
+        assert!(
+            md.contains(
+                "| KMeans-U2 (weighted) - KMeans-U | 1 | 0.500 ± 0.000 | 0.600 ± 0.000 | -0.100"
+            ),
+            "{md}"
+        );
+        assert!(!md.contains("| KMeans-U - KMeans-U |"), "{md}");
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! Which maps suit the study, and where a team starts on one.
 
 use mapmae::grid::ClassMap;
-use mapmae::planning::Cell;
+use mapmae::planning::{scanline_starts, Cell, ExploreAlgorithm, Motion};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -11,10 +11,42 @@ use crate::studies::common::{free_connectivity, largest_free_region};
 use crate::studies::StudyError;
 
 /// Whether a map suits the study: a free region of at least `min_free` pixels holding at least
-/// `min_connected` of the free space.
+/// `min_connected` of the free space (ground robots); aerial robots fly between regions, so for
+/// them only the size counts.
 pub fn usable(map: &ClassMap, cfg: &ExploreConfig) -> bool {
     let (largest, share) = free_connectivity(map);
-    largest >= cfg.min_free.max(cfg.robots) && share >= cfg.min_connected
+    let connected = cfg.sim.motion == Motion::Aerial || share >= cfg.min_connected;
+    largest >= cfg.min_free.max(cfg.robots) && connected
+}
+
+/// Aerial starts (the paper's): `robots` distinct cells drawn uniformly from the whole map,
+/// over walls and outside alike, except that Lawnmower robots start at the start of their
+/// scanlines ([`scanline_starts`]).
+pub fn aerial_starts(
+    truth: &ClassMap,
+    robots: usize,
+    footprint: usize,
+    algorithm: ExploreAlgorithm,
+    seed: u64,
+) -> Result<Vec<Cell>, StudyError> {
+    let (w, h) = (truth.width, truth.height);
+    if robots == 0 || robots > w * h {
+        return Err(StudyError::invalid(format!(
+            "cannot place {robots} robots on a {w}x{h} map"
+        )));
+    }
+    if algorithm == ExploreAlgorithm::Lawnmower {
+        return Ok(scanline_starts(w, h, robots, footprint)?);
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut out: Vec<Cell> = Vec::with_capacity(robots);
+    while out.len() < robots {
+        let c = Cell::new(rng.random_range(0..w), rng.random_range(0..h));
+        if !out.contains(&c) {
+            out.push(c);
+        }
+    }
+    Ok(out)
 }
 
 /// Seeded start cells (see the module docs), all in the largest free region.
@@ -78,5 +110,30 @@ mod tests {
         tiny.set(2, 1, Class::Free);
         assert_eq!(start_cells(&tiny, 2, 0).unwrap().len(), 2);
         assert!(start_cells(&tiny, 3, 0).is_err());
+    }
+
+    #[test]
+    fn aerial_starts_are_random_anywhere_but_lawnmower_starts_at_its_scanlines() {
+        let walls = ClassMap::filled(224, 224, Class::Occupied);
+        let k = ExploreAlgorithm::KMeansU;
+        let s = aerial_starts(&walls, 3, 48, k, 7).unwrap();
+        assert_eq!(s, aerial_starts(&walls, 3, 48, k, 7).unwrap());
+        assert_ne!(s, aerial_starts(&walls, 3, 48, k, 8).unwrap());
+        assert!(s[0] != s[1] && s[1] != s[2] && s[0] != s[2]);
+        // Spread over the map, not deployed together: 20 seeds reach every quadrant.
+        let mut quadrants = [false; 4];
+        for seed in 0..20 {
+            for c in aerial_starts(&walls, 3, 48, k, seed).unwrap() {
+                quadrants[usize::from(c.x >= 112) + 2 * usize::from(c.y >= 112)] = true;
+            }
+        }
+        assert_eq!(quadrants, [true; 4]);
+        // Lawnmower: the first waypoint of each robot's strip, whatever the seed.
+        let lm = ExploreAlgorithm::Lawnmower;
+        let expect = vec![Cell::new(23, 23), Cell::new(98, 23), Cell::new(172, 23)];
+        for seed in 0..3 {
+            assert_eq!(aerial_starts(&walls, 3, 48, lm, seed).unwrap(), expect);
+        }
+        assert!(aerial_starts(&walls, 0, 48, k, 0).is_err());
     }
 }

@@ -27,6 +27,7 @@ impl NavigatePlanner for HttpNavigator<'_> {
             unknown_policy: Some(q.policy),
             costmap: None,
             max_step: Some(q.max_step),
+            horizon: Some(q.horizon),
             include_prediction: false,
             include_costmap: false,
             coords: Default::default(),

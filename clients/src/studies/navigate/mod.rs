@@ -14,11 +14,21 @@
 //! The loop is the library's `planning::sim::simulate_navigation` with an HTTP-backed planner
 //! ([`HttpNavigator`]). Both methods move with `planning::advance` against the **true** map: a
 //! move into (or diagonally past) a cell that is blocked in the truth stops the robot before it
-//! (a surprise), and it senses its 48x48 footprint at the end of every step. A step is at most
-//! `max_step` moves; the default 32 is larger than the 24 px the robot sees ahead of itself, so
-//! the non-predictive robot is held by its frontier rather than by the step length, which is the
-//! situation the comparison is about. Runs end at the goal (success), when no path exists, or at
-//! the step cap.
+//! (a surprise), and it senses its 48x48 footprint at the end of every step.
+//!
+//! **Where a step ends.** The paper's predictive robot moves "to the frontier of every step" of
+//! its predicted view, the traditional one "takes a small step at a time" inside what it sees.
+//! So each predictive run has a [`Horizon`]: it may cross observed cells and predicted-free cells
+//! within `k` rings of 16 px patches of what it has observed (`fov_rings:k`, the paper's 1.17x,
+//! 1.40x and 1.75x FoV expansions) or every predicted-free cell (`all`), and its step ends at the
+//! frontier of that region or before a surprise. The non-predictive step ends at the frontier of
+//! the observed region. `max_step` is the same for both and far above both frontiers (default
+//! 2000 moves, several times any route on a 224x224 map), so it never binds. A study runs one
+//! predictive method per horizon of [`NavConfig::horizons`] beside the non-predictive one; the
+//! default horizon is `fov_rings:3`, the widest expansion whose prediction the paper scores.
+//!
+//! Runs end at the goal (success), when no path exists, or at the step cap. Independent runs go
+//! to the server [`NavConfig::concurrency`] at a time, so its engine batches their forwards.
 //!
 //! Pairs: on each map (among the maps whose free space is connected, the ones with the largest
 //! free region), seeded starts in that region and goals drawn among the cells whose geodesic
@@ -38,22 +48,42 @@ use std::collections::HashSet;
 use std::path::PathBuf;
 
 use crate::dataset::MapSample;
+use futures::stream::{self, StreamExt};
 use mapmae::grid::{Class, ClassMap};
 use mapmae::planning::sim::{simulate_navigation, NavRun, NavSimConfig};
-use mapmae::planning::{sense, Cell, KnownMap, UnknownPolicy};
+use mapmae::planning::{sense, Cell, Horizon, KnownMap, UnknownPolicy};
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    cells_to_field, derive_seed, free_connectivity, known_request, progress, reply_classes,
-    write_text, ResultsCsv, RunRow,
+    cells_to_field, derive_seed, free_connectivity, known_request, per_source, progress,
+    reply_classes, write_text, ResultsCsv, RunRow,
 };
 use super::plan_api;
 use super::plot::save_png;
 use super::StudyError;
 use crate::api::MapmaeClient;
 
-pub const PREDICTIVE: &str = "predictive";
 pub const NON_PREDICTIVE: &str = "non_predictive";
+
+/// The method name of predictive runs under `horizon`: `predictive_k1`..`predictive_k3`,
+/// `predictive_all`.
+pub fn predictive(horizon: Horizon) -> String {
+    match horizon {
+        Horizon::FovRings(k) => format!("predictive_k{k}"),
+        Horizon::All => "predictive_all".into(),
+    }
+}
+
+/// The horizon of a predictive method name, `None` for any other name.
+pub fn horizon_of(method: &str) -> Option<Horizon> {
+    match method.strip_prefix("predictive_")? {
+        "all" => Some(Horizon::All),
+        k => k.strip_prefix('k')?.parse().ok().map(Horizon::FovRings),
+    }
+}
+
+/// The study's default horizon (module docs).
+pub const DEFAULT_HORIZON: Horizon = Horizon::FovRings(3);
 
 #[derive(Debug, Clone)]
 pub struct NavConfig {
@@ -62,6 +92,10 @@ pub struct NavConfig {
     /// Start-goal pairs in all, spread over the maps.
     pub pairs: usize,
     pub max_step: usize,
+    /// One predictive method per horizon, in this order.
+    pub horizons: Vec<Horizon>,
+    /// Runs in flight at once.
+    pub concurrency: usize,
     pub footprint: usize,
     pub max_steps: usize,
     /// Shortest geodesic start-goal distance accepted, pixels.
@@ -81,7 +115,9 @@ impl Default for NavConfig {
         NavConfig {
             maps: 5,
             pairs: 20,
-            max_step: 32,
+            max_step: 2000,
+            horizons: vec![DEFAULT_HORIZON],
+            concurrency: 4,
             footprint: mapmae::planning::sim::DEFAULT_FOOTPRINT,
             max_steps: 150,
             min_distance: 100.0,
@@ -94,21 +130,23 @@ impl Default for NavConfig {
     }
 }
 
-/// Drives one robot from `start` to `goal` over the API (module docs give the rules).
+/// Drives one robot from `start` to `goal` over the API (module docs give the rules): predictive
+/// under `horizon`, or non-predictive when it is `None`.
 pub async fn run_one(
     client: &MapmaeClient,
     truth: &ClassMap,
     pair: Pair,
-    predictive: bool,
+    horizon: Option<Horizon>,
     cfg: &NavConfig,
 ) -> Result<NavRun, StudyError> {
     let sim = NavSimConfig {
-        policy: if predictive {
+        policy: if horizon.is_some() {
             UnknownPolicy::Predicted
         } else {
             UnknownPolicy::Free
         },
         max_step: cfg.max_step,
+        horizon: horizon.unwrap_or_default(),
         footprint: cfg.footprint,
         max_steps: cfg.max_steps,
     };
@@ -162,10 +200,16 @@ pub async fn run(
     maps: &[MapSample],
     cfg: &NavConfig,
 ) -> Result<NavReport, StudyError> {
-    if cfg.maps == 0 || cfg.pairs == 0 || cfg.max_step == 0 {
+    if cfg.maps == 0 || cfg.pairs == 0 || cfg.max_step == 0 || cfg.concurrency == 0 {
         return Err(StudyError::invalid(
-            "need maps, pairs and max_step of at least 1",
+            "need maps, pairs, max_step and concurrency of at least 1",
         ));
+    }
+    if cfg.horizons.is_empty() {
+        return Err(StudyError::invalid("need at least one horizon"));
+    }
+    for h in &cfg.horizons {
+        h.validate()?;
     }
     let connected: Vec<MapSample> = maps
         .iter()
@@ -178,10 +222,17 @@ pub async fn run(
     }
     let csv_path = cfg.out_dir.join("navigate.csv");
     let mut csv = ResultsCsv::<NavRow>::open(&csv_path)?;
-    let pb = progress(2 * cfg.pairs, "navigate", cfg.quiet);
+    let methods: Vec<(String, Option<Horizon>)> = cfg
+        .horizons
+        .iter()
+        .map(|&h| (predictive(h), Some(h)))
+        .chain([(NON_PREDICTIVE.to_string(), None)])
+        .collect();
+    let pb = progress(methods.len() * cfg.pairs, "navigate", cfg.quiet);
     let mut wanted = HashSet::new();
     let mut ran = 0;
     let mut order = Vec::new();
+    let mut todo = Vec::new();
     for (i, m) in chosen.iter().enumerate() {
         let count = cfg.pairs / chosen.len() + usize::from(i < cfg.pairs % chosen.len());
         for j in 0..count {
@@ -191,35 +242,44 @@ pub async fn run(
                 cfg.min_distance,
             )?;
             order.push((m, j, pair));
-            for (method, predictive) in [(PREDICTIVE, true), (NON_PREDICTIVE, false)] {
+            for (method, horizon) in &methods {
                 let key = run_key(&m.id, j, method);
                 wanted.insert(key.clone());
                 if csv.contains(&key) {
                     pb.inc(1);
-                    continue;
+                } else {
+                    todo.push((m, j, pair, method.clone(), *horizon));
                 }
-                pb.set_message(format!("{} pair {j} {method}", m.id));
-                let o = run_one(client, &m.map, pair, predictive, cfg).await?;
-                csv.append(NavRow {
-                    map_id: m.id.clone(),
-                    pair: j,
-                    method: method.into(),
-                    start: cells_to_field(&[pair.start]),
-                    goal: cells_to_field(&[pair.goal]),
-                    optimal_length: pair.optimal,
-                    reached: o.reached(),
-                    end: o.end.as_str().into(),
-                    steps: o.steps,
-                    distance: o.distance,
-                    surprises: o.surprises,
-                    fallbacks: o.fallbacks,
-                    waypoints: cells_to_field(&o.waypoints),
-                    route: cells_to_field(&o.route),
-                })?;
-                ran += 1;
-                pb.inc(1);
             }
         }
+    }
+    let mut runs = stream::iter(todo)
+        .map(|(m, j, pair, method, horizon)| async move {
+            let o = run_one(client, &m.map, pair, horizon, cfg).await;
+            (m, j, pair, method, o)
+        })
+        .buffer_unordered(cfg.concurrency);
+    while let Some((m, j, pair, method, o)) = runs.next().await {
+        let o = o?;
+        pb.set_message(format!("{} pair {j} {method}", m.id));
+        csv.append(NavRow {
+            map_id: m.id.clone(),
+            pair: j,
+            method,
+            start: cells_to_field(&[pair.start]),
+            goal: cells_to_field(&[pair.goal]),
+            optimal_length: pair.optimal,
+            reached: o.reached(),
+            end: o.end.as_str().into(),
+            steps: o.steps,
+            distance: o.distance,
+            surprises: o.surprises,
+            fallbacks: o.fallbacks,
+            waypoints: cells_to_field(&o.waypoints),
+            route: cells_to_field(&o.route),
+        })?;
+        ran += 1;
+        pb.inc(1);
     }
     pb.finish_and_clear();
     let rows: Vec<NavRow> = csv
@@ -228,13 +288,15 @@ pub async fn run(
         .filter(|r| wanted.contains(&r.key()))
         .cloned()
         .collect();
-    let md = markdown(&rows);
+    let md = per_source(&rows, |r| &r.map_id, |rs| markdown(rs, cfg.seed));
     write_text(&cfg.out_dir.join("navigate.md"), &md)?;
-    // Example figure: the first pair of each map, with the prediction the robot started from.
+    // Example figure: the first pair of each map, with the prediction the robot started from,
+    // the first horizon's route against the non-predictive one.
+    let shown = predictive(cfg.horizons[0]);
     let mut examples = Vec::new();
     for (m, j, pair) in order.iter().filter(|o| o.1 == 0).take(cfg.examples) {
         let find = |method: &str| rows.iter().find(|r| r.key() == run_key(&m.id, *j, method));
-        let (Some(p), Some(n)) = (find(PREDICTIVE), find(NON_PREDICTIVE)) else {
+        let (Some(p), Some(n)) = (find(&shown), find(NON_PREDICTIVE)) else {
             continue;
         };
         let mut known = KnownMap::unknown(m.map.width, m.map.height);

@@ -4,17 +4,49 @@ use image::RgbImage;
 use mapmae::grid::ClassMap;
 use mapmae::planning::Cell;
 
-use super::{NavRow, NON_PREDICTIVE, PREDICTIVE};
+use super::{horizon_of, NavRow, NON_PREDICTIVE};
 use crate::scoring::summarize;
-use crate::studies::common::{cells_from_field, markdown_table, mean_std};
+use crate::studies::common::{
+    cells_from_field, derive_seed, format_p, markdown_table, mean_std, paired,
+};
 use crate::studies::plot::{Canvas, BLACK, WHITE};
 use crate::studies::StudyError;
 
-/// Per-method table, then the paired comparison over the pairs both methods solved.
-pub fn markdown(rows: &[NavRow]) -> String {
+/// The methods present in `rows`: predictive ones from the narrowest horizon to `all`, then the
+/// non-predictive one.
+fn methods(rows: &[NavRow]) -> Vec<String> {
+    let mut m: Vec<String> = rows.iter().map(|r| r.method.clone()).collect();
+    m.sort_by_key(|name| match horizon_of(name) {
+        Some(mapmae::planning::Horizon::FovRings(k)) => (0, k),
+        Some(mapmae::planning::Horizon::All) => (1, 0),
+        None => (2, 0),
+    });
+    m.dedup();
+    m
+}
+
+fn label(method: &str) -> String {
+    match horizon_of(method) {
+        Some(mapmae::planning::Horizon::FovRings(k)) => {
+            format!(
+                "Predictive, horizon {k} ring{}",
+                if k == 1 { "" } else { "s" }
+            )
+        }
+        Some(mapmae::planning::Horizon::All) => "Predictive, horizon all".into(),
+        None if method == NON_PREDICTIVE => "Non-predictive (unknown = free)".into(),
+        None => method.into(),
+    }
+}
+
+/// Per-method table, then each predictive method paired with the non-predictive one over the
+/// pairs both solved: the mean step difference with its bootstrap 95 % interval (seeded from
+/// `seed`) and the Wilcoxon signed-rank p-value.
+pub fn markdown(rows: &[NavRow], seed: u64) -> String {
     let mut table = Vec::new();
-    for method in [PREDICTIVE, NON_PREDICTIVE] {
-        let rs: Vec<&NavRow> = rows.iter().filter(|r| r.method == method).collect();
+    let all = methods(rows);
+    for method in &all {
+        let rs: Vec<&NavRow> = rows.iter().filter(|r| &r.method == method).collect();
         let ok: Vec<&NavRow> = rs.iter().copied().filter(|r| r.reached).collect();
         let steps: Vec<f64> = ok.iter().map(|r| r.steps as f64).collect();
         let dist: Vec<f64> = ok.iter().map(|r| r.distance).collect();
@@ -26,11 +58,7 @@ pub fn markdown(rows: &[NavRow]) -> String {
         let surprises: Vec<f64> = rs.iter().map(|r| r.surprises as f64).collect();
         let fallbacks: Vec<f64> = rs.iter().map(|r| r.fallbacks as f64).collect();
         table.push(vec![
-            if method == PREDICTIVE {
-                "Predictive (unknown = predicted)".to_string()
-            } else {
-                "Non-predictive (unknown = free)".to_string()
-            },
+            label(method),
             rs.len().to_string(),
             format!(
                 "{}/{} ({:.0} %)",
@@ -59,36 +87,68 @@ pub fn markdown(rows: &[NavRow]) -> String {
         ],
         &table,
     ));
-    // Paired: pairs solved by both.
-    let mut both = Vec::new();
-    for p in rows.iter().filter(|r| r.method == PREDICTIVE && r.reached) {
-        if let Some(n) = rows.iter().find(|r| {
-            r.method == NON_PREDICTIVE && r.reached && r.map_id == p.map_id && r.pair == p.pair
-        }) {
-            both.push((p.steps as f64, n.steps as f64, p.distance, n.distance));
+    let mut paired_rows = Vec::new();
+    for method in all.iter().filter(|m| horizon_of(m).is_some()) {
+        let mut both = Vec::new();
+        for p in rows.iter().filter(|r| &r.method == method && r.reached) {
+            if let Some(n) = rows.iter().find(|r| {
+                r.method == NON_PREDICTIVE && r.reached && r.map_id == p.map_id && r.pair == p.pair
+            }) {
+                both.push((p.steps as f64, n.steps as f64));
+            }
         }
+        let sp: Vec<f64> = both.iter().map(|b| b.0).collect();
+        let sn: Vec<f64> = both.iter().map(|b| b.1).collect();
+        let Some(cmp) = paired(&sp, &sn, derive_seed(seed, &["navigate", method])) else {
+            paired_rows.push(vec![
+                label(method),
+                "0".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+            ]);
+            continue;
+        };
+        let mean_of = |v: &[f64]| summarize(v).map(|x| x.mean).unwrap_or(f64::NAN);
+        let mn = mean_of(&sn);
+        let fewer = both.iter().filter(|b| b.0 < b.1).count();
+        let equal = both.iter().filter(|b| b.0 == b.1).count();
+        paired_rows.push(vec![
+            label(method),
+            cmp.n.to_string(),
+            mean_std(&sp, 1),
+            mean_std(&sn, 1),
+            format!("{:+.0} %", 100.0 * cmp.mean_diff / mn),
+            format!(
+                "{:+.2} ({:+.2} to {:+.2})",
+                cmp.mean_diff, cmp.ci.0, cmp.ci.1
+            ),
+            cmp.p_value.map_or("-".into(), format_p),
+            format!("{fewer} / {equal} / {}", cmp.n - fewer - equal),
+        ]);
     }
-    if both.is_empty() {
-        s.push_str("\nNo pair was solved by both methods.\n");
-        return s;
+    if !paired_rows.is_empty() {
+        s.push_str(
+            "\nPaired with the non-predictive robot over the pairs both solved (steps; 95 % \
+             bootstrap interval of the mean difference; two-sided Wilcoxon signed-rank p):\n\n",
+        );
+        s.push_str(&markdown_table(
+            &[
+                "Method",
+                "Pairs",
+                "Predictive steps",
+                "Non-predictive steps",
+                "Change",
+                "Mean difference (95 % CI)",
+                "Wilcoxon p",
+                "Fewer / equal / more",
+            ],
+            &paired_rows,
+        ));
     }
-    let sp: Vec<f64> = both.iter().map(|b| b.0).collect();
-    let sn: Vec<f64> = both.iter().map(|b| b.1).collect();
-    let fewer = both.iter().filter(|b| b.0 < b.1).count();
-    let equal = both.iter().filter(|b| b.0 == b.1).count();
-    let (mp, mn) = (
-        summarize(&sp).map(|x| x.mean).unwrap_or(f64::NAN),
-        summarize(&sn).map(|x| x.mean).unwrap_or(f64::NAN),
-    );
-    s.push_str(&format!(
-        "\nPaired over the {} pairs both methods solved: predictive {} steps, non-predictive {} \
-         steps ({:+.0} %); predictive needed fewer steps on {fewer}, as many on {equal}, more on {}.\n",
-        both.len(),
-        mean_std(&sp, 1),
-        mean_std(&sn, 1),
-        100.0 * (mp - mn) / mn,
-        both.len() - fewer - equal
-    ));
     s
 }
 
@@ -227,21 +287,30 @@ mod tests {
     #[test]
     fn table_reports_success_steps_and_the_paired_comparison() {
         let rows = vec![
-            nav_row(PREDICTIVE, 0, true, 4, 12.0),
+            nav_row("predictive_k3", 0, true, 4, 12.0),
             nav_row(NON_PREDICTIVE, 0, true, 8, 16.0),
-            nav_row(PREDICTIVE, 1, true, 6, 10.0),
+            nav_row("predictive_k3", 1, true, 6, 10.0),
             nav_row(NON_PREDICTIVE, 1, false, 150, 90.0),
+            nav_row("predictive_all", 0, true, 8, 16.0),
         ];
-        let md = markdown(&rows);
+        let md = markdown(&rows, 0);
         assert!(
             md.contains("| 2/2 (100 %) | 5.0 ± 1.0 | 11.0 ± 1.0 | 1.10 ± 0.10"),
             "{md}"
         );
         assert!(md.contains("| 1/2 (50 %) | 8.0 ± 0.0 |"), "{md}");
-        assert!(md.contains("Paired over the 1 pairs"), "{md}");
-        assert!(md.contains("(-50 %)"), "{md}");
+        // One pair solved by both: -4 steps, -50 %, a degenerate interval, p = 1 (n = 1).
         assert!(
-            md.contains("fewer steps on 1, as many on 0, more on 0"),
+            md.contains("| Predictive, horizon 3 rings | 1 | 4.0 ± 0.0 | 8.0 ± 0.0 | -50 % | -4.00 (-4.00 to -4.00) | 1.0000 | 1 / 0 / 0 |"),
+            "{md}"
+        );
+        // Rows sorted narrowest horizon first, non-predictive last; equal steps give no p.
+        let k3 = md.find("| Predictive, horizon 3 rings | 2 |").unwrap();
+        let all = md.find("| Predictive, horizon all | 1 |").unwrap();
+        let non = md.find("| Non-predictive").unwrap();
+        assert!(k3 < all && all < non, "{md}");
+        assert!(
+            md.contains("| +0 % | +0.00 (+0.00 to +0.00) | - | 0 / 1 / 0 |"),
             "{md}"
         );
     }
