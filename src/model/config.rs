@@ -47,6 +47,38 @@ pub struct MaeConfig {
     pub norm_pix_loss: bool,
     #[serde(default = "default_mask_ratio")]
     pub mask_ratio: f64,
+    /// How the decoder's p*p*3 outputs per patch are read. Not a Hugging Face field (the hub
+    /// ignores it, so `transformers` still loads the file); absent means RGB regression, which
+    /// keeps the hub checkpoints and the first map models on their original path.
+    #[serde(
+        default,
+        rename = "mapmae_output",
+        skip_serializing_if = "OutputKind::is_rgb_regression"
+    )]
+    pub output: OutputKind,
+}
+
+/// What the three channel slots of each output pixel mean.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutputKind {
+    /// ImageNet-normalised RGB, MAE's own objective: a colour that still has to be labelled.
+    #[default]
+    RgbRegression,
+    /// Three class logits per pixel, one per channel slot in colour order: slot 0 (red) is
+    /// occupied, slot 1 (green) free, slot 2 (blue) outside, so the arg-max slot is the class's
+    /// colour and a softmax over the slots gives class probabilities.
+    ClassLogits,
+}
+
+impl OutputKind {
+    pub fn is_rgb_regression(&self) -> bool {
+        *self == OutputKind::RgbRegression
+    }
+
+    pub fn is_class_logits(&self) -> bool {
+        *self == OutputKind::ClassLogits
+    }
 }
 
 impl MaeConfig {
@@ -78,6 +110,7 @@ impl MaeConfig {
             qkv_bias: true,
             norm_pix_loss: false,
             mask_ratio: 0.75,
+            output: OutputKind::RgbRegression,
         }
     }
 
@@ -213,6 +246,13 @@ impl MaeConfig {
         if !(self.layer_norm_eps.is_finite() && self.layer_norm_eps > 0.0) {
             return Err("layer_norm_eps must be positive".into());
         }
+        if self.output.is_class_logits() && (self.num_channels != 3 || self.norm_pix_loss) {
+            return Err(
+                "mapmae_output `class_logits` needs num_channels 3 (one slot per class) and \
+                 norm_pix_loss false (logits are not standardised pixels)"
+                    .into(),
+            );
+        }
         Ok(())
     }
 
@@ -290,5 +330,23 @@ mod tests {
           "num_channels":3,"num_hidden_layers":24,"patch_size":16,"qkv_bias":true,"torch_dtype":"float32"}"#;
         let c: MaeConfig = serde_json::from_str(text).unwrap();
         assert_eq!(c, MaeConfig::vit_large());
+        assert_eq!(c.output, OutputKind::RgbRegression);
+    }
+
+    #[test]
+    fn the_output_kind_is_read_written_and_checked() {
+        let mut c = MaeConfig::compact_map();
+        let rgb = serde_json::to_string(&c).unwrap();
+        assert!(!rgb.contains("mapmae_output"), "{rgb}");
+        c.output = OutputKind::ClassLogits;
+        let text = serde_json::to_string(&c).unwrap();
+        assert!(text.contains(r#""mapmae_output":"class_logits""#), "{text}");
+        let back: MaeConfig = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.output, OutputKind::ClassLogits);
+        assert!(back.validate().is_ok());
+        let bad = text.replace("class_logits", "probabilities");
+        assert!(serde_json::from_str::<MaeConfig>(&bad).is_err());
+        c.num_channels = 1;
+        assert!(c.validate().unwrap_err().contains("class_logits"));
     }
 }

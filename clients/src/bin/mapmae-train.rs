@@ -13,9 +13,11 @@ use anyhow::{bail, Context, Result};
 use candle_core::Device;
 use clap::{Parser, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
+use mapmae::model::config::OutputKind;
 use mapmae::model::MaeConfig;
 use mapmae_clients::dataset::{Dataset, LoadOptions, Source, Split};
 use mapmae_clients::procgen::{self, GeneratorParams};
+use mapmae_clients::train::augment::Jitter;
 use mapmae_clients::train::{
     find_checkpoint, Generator, LossLog, Start, TrainConfig, TrainData, Trainer,
 };
@@ -32,8 +34,19 @@ enum Preset {
     VitBase,
 }
 
+/// How the decoder's outputs are read (written to `config.json` as `mapmae_output`).
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Output {
+    /// ImageNet-normalised RGB, trained with MAE's MSE (the first map models).
+    Rgb,
+    /// Three class logits per pixel, trained with class-weighted cross-entropy.
+    ClassLogits,
+}
+
 #[derive(Debug, Parser)]
-#[command(about = "Train a map MAE (MSE on masked patches) with AdamW, warm-up and cosine decay")]
+#[command(
+    about = "Train a map MAE (MSE or class cross-entropy on masked patches) with AdamW, warm-up and cosine decay"
+)]
 struct Args {
     /// Where the final `config.json` + `model.safetensors` go.
     #[arg(long, default_value = "weights/mapmae-small")]
@@ -78,9 +91,29 @@ struct Args {
     /// Root of the real maps (the folder with r2v-floorplans/, kth-mapex/, ...).
     #[arg(long, default_value = "../shared/data")]
     data_root: PathBuf,
-    /// Real sources to train on (permissive licences and the training split only, always).
-    #[arg(long, value_delimiter = ',', default_value = "r2v,kth,slam")]
+    /// Real sources to train on (permissive licences and the training split only, always;
+    /// KTH and IPA are evaluation-only). Each source is drawn equally often, whatever its size.
+    #[arg(long, value_delimiter = ',', default_value = "r2v,slam")]
     sources: Vec<String>,
+    /// Read the decoder's outputs as RGB or as class logits.
+    #[arg(long, value_enum, default_value = "rgb")]
+    output: Output,
+    /// Cross-entropy weights of occupied, free, outside (class-logit models).
+    #[arg(long, value_delimiter = ',', default_value = "1,1,1")]
+    class_weights: Vec<f32>,
+    /// Also train on every R2V plan with its doors open (gaps in the walls).
+    #[arg(long)]
+    r2v_door_gaps: bool,
+    /// Metres per pixel at which SLAM maps are cut into windows; several values give crops
+    /// of each map at several scales.
+    #[arg(long, value_delimiter = ',', default_value = "0.1")]
+    slam_resolutions: Vec<f64>,
+    /// Random zoom in [1 - s, 1 + s] per sample (0: off).
+    #[arg(long, default_value_t = 0.0)]
+    scale_jitter: f64,
+    /// Probability that a sample's walls are thickened by one pixel.
+    #[arg(long, default_value_t = 0.0)]
+    thicken: f64,
     /// Train on generated maps only.
     #[arg(long)]
     no_real: bool,
@@ -114,55 +147,96 @@ struct Args {
 fn source_of(name: &str) -> Result<Source> {
     Ok(match name {
         "r2v" => Source::R2v,
-        "kth" => Source::Kth,
         "slam" => Source::Slam,
+        "kth" => bail!(
+            "kth is research-use only (the KTH floor plans carry no licence of their own): \
+             it may be used for evaluation, never for the shipped model's training"
+        ),
         "ipa" => bail!("ipa is non-commercial: it may be used for evaluation, never for training"),
-        other => bail!("unknown source `{other}` (r2v, kth, slam)"),
+        other => bail!("unknown source `{other}` (r2v, slam)"),
     })
 }
 
+/// The variants of one source to load: R2V closed (and open when asked), SLAM at each
+/// resolution.
+fn variants(args: &Args, source: Source) -> Vec<LoadOptions> {
+    let base = LoadOptions {
+        sources: vec![source],
+        ..LoadOptions::train()
+    };
+    match source {
+        Source::R2v if args.r2v_door_gaps => vec![
+            base.clone(),
+            LoadOptions {
+                r2v_door_gaps: true,
+                ..base
+            },
+        ],
+        Source::Slam => args
+            .slam_resolutions
+            .iter()
+            .map(|&r| LoadOptions {
+                slam_resolution: r,
+                ..base.clone()
+            })
+            .collect(),
+        _ => vec![base],
+    }
+}
+
 fn training_data(args: &Args, size: usize) -> Result<TrainData> {
-    let mut real = Vec::new();
+    let mut groups = Vec::new();
     if !args.no_real {
         let sources = args
             .sources
             .iter()
             .map(|s| source_of(s.trim()))
             .collect::<Result<Vec<_>>>()?;
-        let opts = LoadOptions {
-            sources,
-            ..LoadOptions::train()
-        };
-        let samples = Dataset::load(&args.data_root, &opts)
-            .with_context(|| format!("loading training maps from {}", args.data_root.display()))?;
-        let mut per_source: BTreeMap<&str, usize> = BTreeMap::new();
-        for s in &samples {
-            // The loader filters already; checked again because a leak here would put
-            // validation or non-commercial maps into shipped weights.
-            if s.split() != Split::Train || !s.licence.is_permissive() {
-                bail!(
-                    "loader returned {} ({:?}, {:?}): refusing to train on it",
-                    s.id,
-                    s.split(),
-                    s.licence
-                );
+        let mut per_source: BTreeMap<String, usize> = BTreeMap::new();
+        for source in sources {
+            let mut group = Vec::new();
+            for opts in variants(args, source) {
+                let samples = Dataset::load(&args.data_root, &opts).with_context(|| {
+                    format!("loading training maps from {}", args.data_root.display())
+                })?;
+                for s in &samples {
+                    // The loader filters already; checked again because a leak here would put
+                    // validation, research-only or non-commercial maps into shipped weights.
+                    if s.split() != Split::Train
+                        || !s.licence.is_permissive()
+                        || matches!(s.source, Source::Kth | Source::Ipa)
+                    {
+                        bail!(
+                            "loader returned {} ({:?}, {:?}): refusing to train on it",
+                            s.id,
+                            s.split(),
+                            s.licence
+                        );
+                    }
+                }
+                *per_source.entry(source.name().to_string()).or_default() += samples.len();
+                group.extend(samples.into_iter().map(|s| s.map));
             }
-            *per_source.entry(s.source.name()).or_default() += 1;
+            if size != mapmae::grid::MAP_SIZE {
+                group = group
+                    .iter()
+                    .map(|m| mapmae_clients::dataset::resample_priority(m, size, size))
+                    .collect::<std::result::Result<_, _>>()?;
+            }
+            groups.push(group);
         }
-        eprintln!("real training maps: {} {:?}", samples.len(), per_source);
-        real = samples.into_iter().map(|s| s.map).collect();
-        if size != mapmae::grid::MAP_SIZE {
-            real = real
-                .iter()
-                .map(|m| mapmae_clients::dataset::resample_priority(m, size, size))
-                .collect::<std::result::Result<_, _>>()?;
-        }
+        eprintln!(
+            "real training maps: {} {:?}",
+            groups.iter().map(Vec::len).sum::<usize>(),
+            per_source
+        );
     }
     let params = GeneratorParams {
         size,
         ..GeneratorParams::default()
     };
-    let generator: Option<Generator> = if args.generated_fraction > 0.0 || real.is_empty() {
+    let no_real = groups.iter().all(Vec::is_empty);
+    let generator: Option<Generator> = if args.generated_fraction > 0.0 || no_real {
         params
             .validate()
             .context("procedural generator parameters for this map size")?;
@@ -172,13 +246,17 @@ fn training_data(args: &Args, size: usize) -> Result<TrainData> {
     } else {
         None
     };
-    Ok(TrainData::new(
-        real,
+    let data = TrainData::grouped(
+        groups,
         generator,
         args.generated_fraction,
         !args.no_augment,
         size,
-    )?)
+    )?;
+    Ok(data.with_jitter(Jitter {
+        scale: args.scale_jitter,
+        thicken: args.thicken,
+    })?)
 }
 
 fn config(args: &Args) -> Result<TrainConfig> {
@@ -192,7 +270,16 @@ fn config(args: &Args) -> Result<TrainConfig> {
         Some(dir) => MaeConfig::from_file(&dir.join("config.json"))?,
         None => model,
     };
+    let mut model = model;
+    model.output = match args.output {
+        Output::Rgb => OutputKind::RgbRegression,
+        Output::ClassLogits => OutputKind::ClassLogits,
+    };
     let mut cfg = TrainConfig::new(model, args.steps, args.seed);
+    match args.class_weights.as_slice() {
+        [o, f, u] => cfg.class_weights = [*o, *f, *u],
+        _ => bail!("--class-weights takes three numbers: occupied,free,outside"),
+    }
     cfg.batch_size = args.batch_size;
     cfg.schedule.base_lr = args.lr;
     cfg.schedule.min_lr = args.min_lr;

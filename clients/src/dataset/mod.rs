@@ -145,6 +145,11 @@ pub struct LoadOptions {
     pub limit: Option<usize>,
     /// Draw R2V icon rectangles (furniture, fixtures) as occupied instead of walls only.
     pub r2v_furniture: bool,
+    /// Open the R2V doors (gaps in their walls), as a robot's sensor sees them.
+    pub r2v_door_gaps: bool,
+    /// Metres per pixel that SLAM maps are brought to before windows are cut (several values
+    /// give crops of one big map at several scales).
+    pub slam_resolution: f64,
     /// Also read the `slam-maps/_simulated/` maps (Gazebo / drawn, not real robot runs).
     pub include_simulated: bool,
     /// How KTH, IPA and SLAM rasters are cut.
@@ -161,6 +166,8 @@ impl Default for LoadOptions {
             licences: LicenceFilter::Permissive,
             limit: None,
             r2v_furniture: false,
+            r2v_door_gaps: false,
+            slam_resolution: METRIC_RESOLUTION,
             include_simulated: true,
             window: WindowOptions::default(),
         }

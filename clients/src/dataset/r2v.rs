@@ -180,6 +180,23 @@ impl Frame {
         let hi = (MAP_SIZE - 1) as f64;
         (px.clamp(0.0, hi) as i64, py.clamp(0.0, hi) as i64)
     }
+
+    /// Plan point (x, y) in continuous pixel coordinates, unclamped.
+    fn point(&self, x: f64, y: f64) -> (f64, f64) {
+        (
+            self.off_x + (x - self.min_x) * self.scale,
+            self.off_y + (y - self.min_y) * self.scale,
+        )
+    }
+
+    /// The pixel holding a continuous pixel position, clamped to the map.
+    fn clamp(&self, x: f64, y: f64) -> (i64, i64) {
+        let hi = (MAP_SIZE - 1) as f64;
+        (
+            (x + 1e-9).floor().clamp(0.0, hi) as i64,
+            (y + 1e-9).floor().clamp(0.0, hi) as i64,
+        )
+    }
 }
 
 /// Sets the 3x3 block around every pixel of the Bresenham line from `a` to `b`.
@@ -254,6 +271,51 @@ pub struct Rasterized {
 
 /// Rasterises a plan to 224x224 (see the module docs for the recipe and leak handling).
 pub fn rasterize(plan: &Plan, furniture: bool, path: &Path) -> Result<Rasterized, DatasetError> {
+    rasterize_with(plan, furniture, false, path)
+}
+
+/// Pixels a door's gap takes out of its wall: the door line's brush, less `DOOR_JAMB` px at
+/// each end so the walls it meets keep their corners.
+const DOOR_JAMB: f64 = 2.0;
+
+/// [`rasterize`], with `door_gaps` opening every door (its wall pixels become free). Inside
+/// and outside are still decided with the doors closed, so an open entrance does not flood
+/// the apartment with outside; the gaps are what a robot's sensor sees in a real building.
+pub fn rasterize_with(
+    plan: &Plan,
+    furniture: bool,
+    door_gaps: bool,
+    path: &Path,
+) -> Result<Rasterized, DatasetError> {
+    let mut r = rasterize_closed(plan, furniture, path)?;
+    if door_gaps {
+        let n = MAP_SIZE;
+        let frame = Frame::of(plan, path)?;
+        let mut gap = vec![false; n * n];
+        for d in &plan.doors {
+            let (a, b) = (frame.point(d.x0, d.y0), frame.point(d.x1, d.y1));
+            let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+            if len <= 2.0 * DOOR_JAMB + 1.0 {
+                continue;
+            }
+            let t = DOOR_JAMB / len;
+            let at = |f: f64| {
+                let x = a.0 + (b.0 - a.0) * f;
+                let y = a.1 + (b.1 - a.1) * f;
+                frame.clamp(x, y)
+            };
+            draw_wall(&mut gap, at(t), at(1.0 - t));
+        }
+        for (c, g) in r.map.data.iter_mut().zip(gap) {
+            if g && *c == Class::Occupied {
+                *c = Class::Free;
+            }
+        }
+    }
+    Ok(r)
+}
+
+fn rasterize_closed(plan: &Plan, furniture: bool, path: &Path) -> Result<Rasterized, DatasetError> {
     let n = MAP_SIZE;
     let frame = Frame::of(plan, path)?;
     let mut wall = vec![false; n * n];
@@ -427,11 +489,16 @@ pub fn load_with_stats(
         let path = ann.join(&row.file);
         let text = std::fs::read_to_string(&path).map_err(|e| DatasetError::io(&path, e))?;
         let plan = parse_plan(&text, &path)?;
-        let r = rasterize(&plan, opts.r2v_furniture, &path)?;
+        let r = rasterize_with(&plan, opts.r2v_furniture, opts.r2v_door_gaps, &path)?;
         stats.flagged += row.outer_wall_leak as usize;
         stats.detected += (r.leaking_seeds > 0) as usize;
         stats.resolved += (r.leaking_seeds > 0 && r.unresolved_seeds == 0) as usize;
-        let variant = if opts.r2v_furniture { "/furniture" } else { "" };
+        let variant = match (opts.r2v_furniture, opts.r2v_door_gaps) {
+            (false, false) => "",
+            (true, false) => "/furniture",
+            (false, true) => "/doors",
+            (true, true) => "/furniture/doors",
+        };
         out.push(MapSample {
             id: format!("r2v/{building}/{plan_no}{variant}"),
             source: Source::R2v,
@@ -479,6 +546,21 @@ mod tests {
         assert_eq!((r.leaking_seeds, r.unresolved_seeds), (0, 0));
         // Furniture: the toilet spans plan 10..19.9 -> pixels 28..=49 (22 px square).
         let f = rasterize(&plan, true, p).unwrap();
+        // The door (40..60 on the top wall) opens a gap there and nowhere else; inside and
+        // outside stay as with the door closed.
+        let d = rasterize_with(&plan, false, true, p).unwrap();
+        let opened: Vec<usize> = (0..r.map.data.len())
+            .filter(|&i| r.map.data[i] != d.map.data[i])
+            .collect();
+        assert!(!opened.is_empty());
+        assert!(opened
+            .iter()
+            .all(|&i| r.map.data[i] == Class::Occupied && d.map.data[i] == Class::Free));
+        let rows: Vec<usize> = opened.iter().map(|&i| i / MAP_SIZE).collect();
+        assert!(
+            rows.iter().max().unwrap() - rows.iter().min().unwrap() <= 2,
+            "{rows:?}"
+        );
         assert_eq!(f.map.counts()[1], outer - inner + 22 * 22);
         assert_eq!(f.map.get(28, 49), Class::Occupied);
         assert_eq!(f.map.get(50, 50), Class::Free);

@@ -448,12 +448,14 @@ pub fn load(dir: &Path, opts: &LoadOptions) -> Result<Vec<MapSample>, DatasetErr
             continue;
         }
         let (native, res) = read_map(&dir.join(&folder))?;
-        let map = rescale_to_resolution(&native, res, METRIC_RESOLUTION)?;
+        let map = rescale_to_resolution(&native, res, opts.slam_resolution)?;
+        let stem = (opts.slam_resolution != METRIC_RESOLUTION)
+            .then(|| format!("{:.0}mm", opts.slam_resolution * 1000.0));
         out.extend(window_samples(
             &map,
             Source::Slam,
             &folder,
-            None,
+            stem.as_deref(),
             licence,
             &opts.window,
         )?);

@@ -1,7 +1,14 @@
-//! Flips and quarter turns. A top-down map has no preferred orientation (north is wherever the
-//! robot's SLAM put it), so the eight symmetries of the square are free extra training maps.
+//! Flips and quarter turns, scale and wall-thickness jitter. A top-down map has no preferred
+//! orientation (north is wherever the robot's SLAM put it), so the eight symmetries of the
+//! square are free extra training maps; and maps come at many scales and wall widths (a 3 px
+//! rasterised plan wall, a 1-2 px SLAM wall, a thick drawn one), which a model that saw one
+//! scale and one width does not transfer across.
 
-use mapmae::grid::ClassMap;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::resample_priority;
+use mapmae::grid::{Class, ClassMap};
 
 /// One of the eight symmetries of the square: `turns` quarter turns clockwise, then a
 /// left-right mirror when `mirror`.
@@ -36,6 +43,113 @@ impl Dihedral {
         }
         out
     }
+}
+
+/// Random zoom and wall thickening, applied per draw after the symmetry.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Jitter {
+    /// Zoom factor drawn uniformly from `[1 - scale, 1 + scale]` (0: off). Above 1 a random
+    /// crop is enlarged to the full size; below 1 the map is shrunk by class-priority pooling
+    /// and placed at a random spot on an outside canvas, as a map's edge looks to the model.
+    pub scale: f64,
+    /// Probability that walls are thickened by one pixel on every side.
+    pub thicken: f64,
+}
+
+impl Jitter {
+    pub fn is_off(&self) -> bool {
+        self.scale == 0.0 && self.thicken == 0.0
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if !(0.0..0.9).contains(&self.scale) {
+            return Err(format!("scale jitter {} is not in [0, 0.9)", self.scale));
+        }
+        if !(0.0..=1.0).contains(&self.thicken) {
+            return Err(format!(
+                "thicken probability {} is not in [0, 1]",
+                self.thicken
+            ));
+        }
+        Ok(())
+    }
+
+    /// The jittered map, same size as `map` (which must be square). Draws nothing from `rng`
+    /// when off, so runs without jitter keep their batches.
+    pub fn apply<R: Rng>(&self, map: &ClassMap, rng: &mut R) -> Result<ClassMap, String> {
+        let mut out = map.clone();
+        if self.scale > 0.0 {
+            let z = rng.random_range(1.0 - self.scale..=1.0 + self.scale);
+            out = zoom(&out, z, rng)?;
+        }
+        if self.thicken > 0.0 && rng.random_bool(self.thicken) {
+            out = thicken(&out);
+        }
+        Ok(out)
+    }
+}
+
+/// Zooms a square map by `z` about a random centre, keeping its size.
+fn zoom<R: Rng>(map: &ClassMap, z: f64, rng: &mut R) -> Result<ClassMap, String> {
+    let n = map.width;
+    if map.height != n {
+        return Err(format!("zoom needs a square map, not {}x{}", n, map.height));
+    }
+    let side = ((n as f64 / z).round() as usize).clamp(1, 4 * n);
+    if side == n {
+        return Ok(map.clone());
+    }
+    if side < n {
+        let (x0, y0) = (
+            rng.random_range(0..=n - side),
+            rng.random_range(0..=n - side),
+        );
+        let mut crop = ClassMap::filled(side, side, Class::Outside);
+        for y in 0..side {
+            let row = (y0 + y) * n + x0;
+            crop.data[y * side..(y + 1) * side].copy_from_slice(&map.data[row..row + side]);
+        }
+        return resample_priority(&crop, n, n).map_err(|e| e.to_string());
+    }
+    let small_side = (n * n / side).max(1);
+    let small = resample_priority(map, small_side, small_side).map_err(|e| e.to_string())?;
+    let mut out = ClassMap::filled(n, n, Class::Outside);
+    let (x0, y0) = (
+        rng.random_range(0..=n - small_side),
+        rng.random_range(0..=n - small_side),
+    );
+    for y in 0..small_side {
+        let row = (y0 + y) * n + x0;
+        out.data[row..row + small_side]
+            .copy_from_slice(&small.data[y * small_side..(y + 1) * small_side]);
+    }
+    Ok(out)
+}
+
+/// Every pixel next to a wall (4-neighbourhood) becomes wall.
+fn thicken(map: &ClassMap) -> ClassMap {
+    let (w, h) = (map.width, map.height);
+    let mut out = map.clone();
+    for y in 0..h {
+        for x in 0..w {
+            if map.data[y * w + x] != Class::Occupied {
+                continue;
+            }
+            if x > 0 {
+                out.data[y * w + x - 1] = Class::Occupied;
+            }
+            if x + 1 < w {
+                out.data[y * w + x + 1] = Class::Occupied;
+            }
+            if y > 0 {
+                out.data[(y - 1) * w + x] = Class::Occupied;
+            }
+            if y + 1 < h {
+                out.data[(y + 1) * w + x] = Class::Occupied;
+            }
+        }
+    }
+    out
 }
 
 fn rotate_cw(map: &ClassMap) -> ClassMap {
@@ -105,6 +219,49 @@ mod tests {
             .apply(&marked()),
         );
         assert_eq!(full, marked());
+    }
+
+    #[test]
+    fn jitter_zooms_and_thickens_and_is_seeded() {
+        use rand::SeedableRng;
+        use rand_chacha::ChaCha8Rng;
+        // A 1 px wall across the middle of a free 64 px map.
+        let mut m = ClassMap::filled(64, 64, Class::Free);
+        for x in 0..64 {
+            m.set(x, 32, Class::Occupied);
+        }
+        let thick = Jitter {
+            scale: 0.0,
+            thicken: 1.0,
+        };
+        let t = thick.apply(&m, &mut ChaCha8Rng::seed_from_u64(0)).unwrap();
+        assert_eq!(t.counts()[Class::Occupied as usize], 3 * 64);
+        let z = Jitter {
+            scale: 0.5,
+            thicken: 0.0,
+        };
+        let mut saw_outside = false;
+        let mut saw_thin_crop = false;
+        for seed in 0..40 {
+            let a = z.apply(&m, &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+            assert_eq!((a.width, a.height), (64, 64));
+            assert_eq!(
+                a,
+                z.apply(&m, &mut ChaCha8Rng::seed_from_u64(seed)).unwrap()
+            );
+            // Shrinking pads with outside; enlarging a crop makes the wall wider or cuts it out.
+            saw_outside |= a.counts()[Class::Outside as usize] > 0;
+            saw_thin_crop |= a.counts()[Class::Outside as usize] == 0
+                && a.counts()[Class::Occupied as usize] != 64;
+        }
+        assert!(saw_outside && saw_thin_crop);
+        assert!(Jitter {
+            scale: 1.0,
+            thicken: 0.0
+        }
+        .validate()
+        .is_err());
+        assert!(Jitter::default().is_off());
     }
 
     #[test]

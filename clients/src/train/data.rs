@@ -1,6 +1,7 @@
-//! Where training maps come from: a fixed list of real maps (the permissive training split) and
+//! Where training maps come from: fixed lists of real maps (the permissive training split), one
+//! per source and drawn with equal weight so the biggest source does not drown the others, and
 //! an optional seeded generator of fresh maps, mixed per sample, each map put through a random
-//! flip/rotation. Every draw takes the caller's RNG, so a step's batch is a pure function of the
+//! flip/rotation and the optional scale and wall-thickness jitter. Every draw takes the caller's RNG, so a step's batch is a pure function of the
 //! run seed and the step number, which is what makes resume exact.
 
 use std::sync::Arc;
@@ -8,7 +9,7 @@ use std::sync::Arc;
 use rand::Rng;
 use sha2::{Digest, Sha256};
 
-use super::augment::Dihedral;
+use super::augment::{Dihedral, Jitter};
 use super::error::{Result, TrainError};
 use mapmae::grid::{Class, ClassMap};
 use mapmae::model::imaging::{IMAGENET_MEAN, IMAGENET_STD};
@@ -19,20 +20,26 @@ pub type Generator = Arc<dyn Fn(u64) -> std::result::Result<ClassMap, String> + 
 /// The training maps.
 #[derive(Clone)]
 pub struct TrainData {
-    real: Vec<ClassMap>,
+    /// Real maps, one non-empty group per source.
+    groups: Vec<Vec<ClassMap>>,
     generator: Option<Generator>,
     generated_fraction: f64,
     augment: bool,
+    jitter: Jitter,
     size: usize,
 }
 
 impl std::fmt::Debug for TrainData {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("TrainData")
-            .field("real", &self.real.len())
+            .field(
+                "real",
+                &self.groups.iter().map(Vec::len).collect::<Vec<_>>(),
+            )
             .field("generator", &self.generator.is_some())
             .field("generated_fraction", &self.generated_fraction)
             .field("augment", &self.augment)
+            .field("jitter", &self.jitter)
             .field("size", &self.size)
             .finish()
     }
@@ -48,8 +55,22 @@ impl TrainData {
         augment: bool,
         size: usize,
     ) -> Result<Self> {
-        if let Some((i, m)) = real
+        Self::grouped(vec![real], generator, generated_fraction, augment, size)
+    }
+
+    /// [`TrainData::new`] with the real maps in groups (one per source): a real sample picks
+    /// a group uniformly, then a map of it. Empty groups are dropped.
+    pub fn grouped(
+        groups: Vec<Vec<ClassMap>>,
+        generator: Option<Generator>,
+        generated_fraction: f64,
+        augment: bool,
+        size: usize,
+    ) -> Result<Self> {
+        let groups: Vec<Vec<ClassMap>> = groups.into_iter().filter(|g| !g.is_empty()).collect();
+        if let Some((i, m)) = groups
             .iter()
+            .flatten()
             .enumerate()
             .find(|(_, m)| m.width != size || m.height != size || m.data.len() != size * size)
         {
@@ -58,6 +79,7 @@ impl TrainData {
                 m.width, m.height
             )));
         }
+        let real = &groups;
         if !(0.0..=1.0).contains(&generated_fraction) {
             return Err(TrainError::Invalid(format!(
                 "generated fraction {generated_fraction} is not in [0, 1]"
@@ -74,16 +96,24 @@ impl TrainData {
             (Some(_), false) => generated_fraction,
         };
         Ok(TrainData {
-            real,
+            groups,
             generator,
             generated_fraction,
             augment,
+            jitter: Jitter::default(),
             size,
         })
     }
 
+    /// The same data with scale / wall-thickness jitter after the symmetry.
+    pub fn with_jitter(mut self, jitter: Jitter) -> Result<Self> {
+        jitter.validate().map_err(TrainError::Invalid)?;
+        self.jitter = jitter;
+        Ok(self)
+    }
+
     pub fn real_len(&self) -> usize {
-        self.real.len()
+        self.groups.iter().map(Vec::len).sum()
     }
 
     pub fn generated_fraction(&self) -> f64 {
@@ -95,8 +125,8 @@ impl TrainData {
     pub fn fingerprint(&self) -> String {
         let mut h = Sha256::new();
         h.update(b"mapmae-train-data-v1\0");
-        h.update((self.real.len() as u64).to_le_bytes());
-        for m in &self.real {
+        h.update((self.real_len() as u64).to_le_bytes());
+        for m in self.groups.iter().flatten() {
             h.update((m.width as u64).to_le_bytes());
             h.update((m.height as u64).to_le_bytes());
             let bytes: Vec<u8> = m.data.iter().map(|&c| c as u8).collect();
@@ -105,6 +135,19 @@ impl TrainData {
         h.update([self.generator.is_some() as u8, self.augment as u8]);
         h.update(self.generated_fraction.to_le_bytes());
         h.update((self.size as u64).to_le_bytes());
+        // Added later: absent from the hash when they do not change the batches, so older
+        // single-source runs keep their fingerprints.
+        if self.groups.len() > 1 {
+            h.update(b"groups\0");
+            for g in &self.groups {
+                h.update((g.len() as u64).to_le_bytes());
+            }
+        }
+        if !self.jitter.is_off() {
+            h.update(b"jitter\0");
+            h.update(self.jitter.scale.to_le_bytes());
+            h.update(self.jitter.thicken.to_le_bytes());
+        }
         let d = h.finalize();
         d.iter().map(|b| format!("{b:02x}")).collect()
     }
@@ -130,15 +173,22 @@ impl TrainData {
                 m
             }
             _ => {
-                let i = rng.random_range(0..self.real.len());
-                self.real[i].clone()
+                let g = match self.groups.len() {
+                    1 => &self.groups[0],
+                    n => &self.groups[rng.random_range(0..n)],
+                };
+                g[rng.random_range(0..g.len())].clone()
             }
         };
-        Ok(if self.augment {
+        let map = if self.augment {
             Dihedral::from_index(rng.random_range(0..8)).apply(&map)
         } else {
             map
-        })
+        };
+        if self.jitter.is_off() {
+            return Ok(map);
+        }
+        self.jitter.apply(&map, rng).map_err(TrainError::Data)
     }
 }
 
@@ -193,6 +243,36 @@ mod tests {
             .map(|_| d.draw(&mut ChaCha8Rng::seed_from_u64(1)).unwrap())
             .collect();
         assert!(a.windows(2).all(|w| w[0] == w[1]));
+    }
+
+    #[test]
+    fn groups_are_drawn_equally_whatever_their_size() {
+        let big: Vec<ClassMap> = (0..30)
+            .map(|_| ClassMap::filled(8, 8, Class::Free))
+            .collect();
+        let small = vec![ClassMap::filled(8, 8, Class::Outside)];
+        let d = TrainData::grouped(vec![big, small, vec![]], None, 0.0, true, 8).unwrap();
+        assert_eq!(d.real_len(), 31);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let n = 2000;
+        let small_drawn = (0..n)
+            .filter(|_| d.draw(&mut rng).unwrap().counts()[2] == 64)
+            .count();
+        assert!((850..1150).contains(&small_drawn), "{small_drawn} of {n}");
+        let jittered = d
+            .clone()
+            .with_jitter(Jitter {
+                scale: 0.2,
+                thicken: 0.5,
+            })
+            .unwrap();
+        assert_ne!(d.fingerprint(), jittered.fingerprint());
+        assert!(d
+            .with_jitter(Jitter {
+                scale: -1.0,
+                thicken: 0.0
+            })
+            .is_err());
     }
 
     #[test]

@@ -42,22 +42,8 @@ pub fn loss_weighted(
     } else {
         target
     };
-    let l = cfg.num_patches();
-    let mut mask = vec![1f32; visible.len() * l];
-    for (b, set) in visible.iter().enumerate() {
-        for &j in set {
-            if j < l {
-                mask[b * l + j] = 0.0;
-            }
-        }
-    }
-    let masked: f32 = mask.iter().sum();
-    if masked == 0.0 {
-        return Err(TrainError::Invalid(
-            "the loss needs at least one masked patch".into(),
-        ));
-    }
-    let mask = Tensor::from_vec(mask, (visible.len(), l), pixel_values.device())?;
+    let mask = masked_patches(cfg, visible, pixel_values.device())?;
+    let masked = mask.sum_all()?.to_scalar::<f32>()?;
     let sq = (logits - target)?.sqr()?;
     match pixel_weights {
         None => {
@@ -79,6 +65,71 @@ pub fn loss_weighted(
             Ok((num * mask)?.sum_all()?.broadcast_div(&den)?)
         }
     }
+}
+
+/// Class-weighted cross-entropy over the masked patches, for models whose outputs are class
+/// logits ([`mapmae::model::config::OutputKind::ClassLogits`]): each output pixel's three
+/// channel slots are logits of (occupied, free, outside), the classes whose colours are pure
+/// red, green and blue, so the target class of a pixel is the slot where its normalised colour
+/// is positive. `class_weights` are in that slot order; the loss is the weighted mean of the
+/// pixels' negative log-likelihoods, so with unit weights it is the plain mean. Why weights:
+/// walls are a few percent of the pixels, and the plain mean lets them be painted away.
+pub fn class_loss(
+    cfg: &MaeConfig,
+    pixel_values: &Tensor,
+    logits: &Tensor,
+    visible: &[Vec<usize>],
+    class_weights: [f32; 3],
+) -> Result<Tensor> {
+    if cfg.num_channels != 3 {
+        return Err(TrainError::Invalid(format!(
+            "class logits need 3 channel slots, the model has {}",
+            cfg.num_channels
+        )));
+    }
+    if class_weights.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
+        return Err(TrainError::Invalid(format!(
+            "class weights must be positive numbers, not {class_weights:?}"
+        )));
+    }
+    let (b, l) = (visible.len(), cfg.num_patches());
+    let pp = cfg.patch_size * cfg.patch_size;
+    let mask = masked_patches(cfg, visible, pixel_values.device())?;
+    let onehot = patchify(
+        &pixel_values.gt(0f64)?.to_dtype(DType::F32)?,
+        cfg.patch_size,
+    )?
+    .reshape((b, l, pp, 3))?;
+    let logp = candle_nn::ops::log_softmax(&logits.reshape((b, l, pp, 3))?, D::Minus1)?;
+    let nll = (onehot.clone() * logp)?.sum(D::Minus1)?.neg()?;
+    let w = Tensor::from_vec(class_weights.to_vec(), (1, 1, 1, 3), pixel_values.device())?;
+    let pixel_w = onehot.broadcast_mul(&w)?.sum(D::Minus1)?;
+    let pixel_w = pixel_w.broadcast_mul(&mask.unsqueeze(2)?)?;
+    let den = pixel_w.sum_all()?;
+    Ok((nll * pixel_w)?.sum_all()?.broadcast_div(&den)?)
+}
+
+/// 1 for each masked patch, 0 for each visible one, (B, L); an error when nothing is masked.
+fn masked_patches(
+    cfg: &MaeConfig,
+    visible: &[Vec<usize>],
+    device: &candle_core::Device,
+) -> Result<Tensor> {
+    let l = cfg.num_patches();
+    let mut mask = vec![1f32; visible.len() * l];
+    for (b, set) in visible.iter().enumerate() {
+        for &j in set {
+            if j < l {
+                mask[b * l + j] = 0.0;
+            }
+        }
+    }
+    if mask.iter().all(|&m| m == 0.0) {
+        return Err(TrainError::Invalid(
+            "the loss needs at least one masked patch".into(),
+        ));
+    }
+    Ok(Tensor::from_vec(mask, (visible.len(), l), device)?)
 }
 
 /// Per-pixel loss weights for normalised 3-class maps (B, 3, H, W): `weight` where the target
@@ -127,6 +178,62 @@ mod tests {
             (loss - hf).abs() < 1e-5 * hf.abs().max(1.0),
             "loss {loss} vs HF {hf}"
         );
+    }
+
+    /// A (B, 3, H, W) normalised 3-class map from class indices in slot order
+    /// (0 occupied, 1 free, 2 outside).
+    fn normalised(cfg: &MaeConfig, slots: &[usize]) -> Tensor {
+        let s = cfg.image_size;
+        let hw = s * s;
+        let mut v = vec![0f32; 3 * hw];
+        for (i, &k) in slots.iter().enumerate() {
+            for ch in 0..3 {
+                let unit = if ch == k { 1.0 } else { 0.0 };
+                v[ch * hw + i] = (unit - mapmae::model::imaging::IMAGENET_MEAN[ch])
+                    / mapmae::model::imaging::IMAGENET_STD[ch];
+            }
+        }
+        Tensor::from_vec(v, (1, 3, s, s), &Device::Cpu).unwrap()
+    }
+
+    #[test]
+    fn class_loss_is_the_weighted_nll_of_the_masked_pixels() {
+        let cfg = MaeConfig::tiny_test();
+        let (s, p) = (cfg.image_size, cfg.patch_size);
+        // Left half free, right half occupied (patch columns 0-1 free, 2-3 occupied).
+        let slots: Vec<usize> = (0..s * s)
+            .map(|i| if i % s < s / 2 { 1 } else { 0 })
+            .collect();
+        let x = normalised(&cfg, &slots);
+        // Logits: slot 1 favoured everywhere by log(3), so p(free) = 3/5, p(occupied) = 1/5.
+        let (l, pd) = (cfg.num_patches(), cfg.patch_dim());
+        let mut z = vec![0f32; l * pd];
+        for k in 0..l * p * p {
+            z[k * 3 + 1] = 3f32.ln();
+        }
+        let logits = Tensor::from_vec(z, (1, l, pd), &Device::Cpu).unwrap();
+        // Patch 0 (free) and patch 2 (occupied) visible; the rest masked: 14 patches, 7 of each.
+        let visible = vec![vec![0, 2]];
+        let value = |w: [f32; 3]| -> f32 {
+            class_loss(&cfg, &x, &logits, &visible, w)
+                .unwrap()
+                .to_scalar()
+                .unwrap()
+        };
+        let (nll_free, nll_occ) = (-(0.6f32).ln(), -(0.2f32).ln());
+        let plain = value([1.0, 1.0, 1.0]);
+        assert!((plain - (nll_free + nll_occ) / 2.0).abs() < 1e-5, "{plain}");
+        let weighted = value([3.0, 1.0, 1.0]);
+        let want = (nll_free + 3.0 * nll_occ) / 4.0;
+        assert!((weighted - want).abs() < 1e-5, "{weighted} vs {want}");
+        // Only masked patches count: showing all occupied patches leaves the free NLL alone.
+        let occupied_patches: Vec<usize> = (0..l).filter(|j| j % 4 >= 2).collect();
+        let only_free: f32 = class_loss(&cfg, &x, &logits, &[occupied_patches], [3.0, 1.0, 1.0])
+            .unwrap()
+            .to_scalar()
+            .unwrap();
+        assert!((only_free - nll_free).abs() < 1e-5, "{only_free}");
+        assert!(class_loss(&cfg, &x, &logits, &visible, [0.0, 1.0, 1.0]).is_err());
     }
 
     #[test]

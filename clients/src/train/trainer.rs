@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use super::data::{normalised_chw, TrainData};
 use super::error::{Result, TrainError};
-use super::loss::{loss, loss_weighted, occupied_weights};
+use super::loss::{class_loss, loss, loss_weighted, occupied_weights};
 use super::masks::MaskMix;
 use super::optim::{AdamW, AdamWConfig};
 use super::params;
@@ -42,10 +42,18 @@ pub struct TrainConfig {
     /// [`Mae::loss_weighted`]. Checkpoints from before the field resume with 1, the plain loss.
     #[serde(default = "unit_weight")]
     pub occupied_weight: f32,
+    /// Cross-entropy weights of (occupied, free, outside), the channel-slot order, for models
+    /// whose outputs are class logits; unused by RGB models.
+    #[serde(default = "unit_class_weights")]
+    pub class_weights: [f32; 3],
 }
 
 fn unit_weight() -> f32 {
     1.0
+}
+
+fn unit_class_weights() -> [f32; 3] {
+    [1.0; 3]
 }
 
 impl TrainConfig {
@@ -67,6 +75,7 @@ impl TrainConfig {
             adamw: AdamWConfig::default(),
             masks: MaskMix::default(),
             occupied_weight: 1.0,
+            class_weights: unit_class_weights(),
         }
     }
 
@@ -81,6 +90,16 @@ impl TrainConfig {
             return Err(TrainError::Invalid(format!(
                 "occupied weight must be a positive number, not {}",
                 self.occupied_weight
+            )));
+        }
+        if self
+            .class_weights
+            .iter()
+            .any(|w| !(w.is_finite() && *w > 0.0))
+        {
+            return Err(TrainError::Invalid(format!(
+                "class weights must be positive numbers, not {:?}",
+                self.class_weights
             )));
         }
         self.masks.validate()
@@ -343,7 +362,8 @@ impl Trainer {
             .to_scalar::<f32>()?)
     }
 
-    /// The run's objective: the MAE loss, wall-weighted when `occupied_weight` is not 1.
+    /// The run's objective: class-weighted cross-entropy for class-logit models, else the MAE
+    /// loss, wall-weighted when `occupied_weight` is not 1.
     fn objective(
         &self,
         model: &Mae,
@@ -351,6 +371,9 @@ impl Trainer {
         logits: &Tensor,
         visible: &[Vec<usize>],
     ) -> Result<Tensor> {
+        if model.config().output.is_class_logits() {
+            return class_loss(model.config(), x, logits, visible, self.cfg.class_weights);
+        }
         if self.cfg.occupied_weight == 1.0 {
             return loss(model.config(), x, logits, visible);
         }

@@ -394,3 +394,49 @@ fn occupied_weight_reweights_only_wall_pixels() {
     cfg.occupied_weight = 0.0;
     assert!(cfg.validate().is_err());
 }
+
+/// A class-logit model trains on the cross-entropy: after a short run its held-out loss is
+/// below that of the best constant answer, the class frequencies of the batch itself.
+#[test]
+fn a_class_logit_model_learns_more_than_the_class_frequencies() {
+    use mapmae::model::config::OutputKind;
+    let dev = Device::Cpu;
+    let mut cfg = tiny_config(60);
+    cfg.model.output = OutputKind::ClassLogits;
+    let mut t = Trainer::new(cfg, &Start::Scratch, tiny_data(true), &dev).unwrap();
+    let (x, vis) = t.batch(10_000).unwrap();
+    let before = t.loss_on(&x, &vis).unwrap();
+    while !t.is_done() {
+        t.step().unwrap();
+    }
+    let after = t.loss_on(&x, &vis).unwrap();
+    let onehot = x
+        .gt(0f64)
+        .unwrap()
+        .to_dtype(candle_core::DType::F32)
+        .unwrap();
+    let freq: Vec<f32> = onehot
+        .sum((0, 2, 3))
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap()
+        .iter()
+        .map(|n| n / (x.dims()[0] * 32 * 32) as f32)
+        .collect();
+    let cfg = &t.config().model;
+    let (l, pp) = (cfg.num_patches(), cfg.patch_size * cfg.patch_size);
+    let prior: Vec<f32> = (0..x.dims()[0] * l * pp)
+        .flat_map(|_| freq.iter().map(|f| f.max(1e-6).ln()))
+        .collect();
+    let prior = Tensor::from_vec(prior, (x.dims()[0], l, pp * 3), &dev).unwrap();
+    let constant = class_loss(cfg, &x, &prior, &vis, [1.0; 3])
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    eprintln!("held-out cross-entropy {before} -> {after}; class frequencies {constant}");
+    assert!(after < before, "{before} -> {after}");
+    assert!(
+        after < constant,
+        "{after} is not below the prior's {constant}"
+    );
+}
