@@ -1,106 +1,85 @@
-//! Inference kernels for CPU f32 that candle's generic ops pay extra for (the README's
-//! benchmark section gives the costs): a linear layer with the bias folded into the GEMM
-//! (`dst = bias; dst += x * W^T`), and attention that reads q, k and v straight out of the
-//! fused qkv matrix by stride and writes each head's output in place, so no head split,
-//! transpose or `contiguous()` copy happens, and the (sequence, head) pairs run in parallel
-//! with one single-threaded GEMM each (small GEMMs do not scale across threads). Training uses
-//! candle's differentiable ops.
+//! The matrix kernels of the CPU inference forward, on plain row-major f32 buffers: a linear
+//! layer as one GEMM against PyTorch's (out, in) weight read by stride (no transposed copy),
+//! and attention that reads q, k and v straight out of the fused qkv matrix by stride and
+//! writes each head's output in place, so no head split, transpose or copy happens.
+//!
+//! Attention runs one task per (sequence, head, block of query rows), each with single-threaded
+//! GEMMs: the GEMMs are too small to split across threads, and cutting the query rows into
+//! blocks gives enough equal tasks to keep every thread busy even at batch 1 with 3 heads.
 
-use super::gelu::exp_neg;
 use super::layers::Span;
-use candle_core::{CpuStorage, CustomOp1, CustomOp3, Layout, Shape};
+use super::simd::Simd;
 use gemm::{gemm, Parallelism};
 use rayon::prelude::*;
 
-fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> candle_core::Result<&'a [f32]> {
-    let data = match s {
-        CpuStorage::F32(v) => v.as_slice(),
-        _ => candle_core::bail!("{what}: f32 only"),
+/// Query rows per attention task: big enough for the GEMM microkernel, small enough that a
+/// 197-token sequence splits into 4 tasks per head.
+const QUERY_BLOCK: usize = 64;
+
+/// Below this many multiply-adds a GEMM runs on one thread: rayon's fork-join costs more than
+/// the second core saves.
+const PARALLEL_MACS: usize = 1 << 20;
+
+fn parallelism(threads: usize, macs: usize) -> Parallelism {
+    if threads > 1 && macs >= PARALLEL_MACS {
+        Parallelism::Rayon(threads)
+    } else {
+        Parallelism::None
+    }
+}
+
+/// `dst (n, out) = x (n, k) W^T`, or `dst += x W^T` with `accumulate`; W in PyTorch's
+/// (out, in) layout.
+pub(crate) fn matmul_nt(
+    dst: &mut [f32],
+    x: &[f32],
+    w: &[f32],
+    (n, k, out): (usize, usize, usize),
+    accumulate: bool,
+    threads: usize,
+) {
+    assert!(
+        dst.len() == n * out && x.len() == n * k && w.len() == out * k,
+        "matmul_nt: buffers do not fit ({n}, {k}) x ({out}, {k})^T"
+    );
+    if n == 0 || out == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            dst.fill(0.0);
+        }
+        return;
+    }
+    // SAFETY: dst is (n, out) row-major, x is (n, k) row-major and rhs[kk][j] = w[j * k + kk];
+    // the lengths were checked above, so every index stays inside the three buffers.
+    unsafe {
+        gemm(
+            n,
+            out,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            out as isize,
+            accumulate,
+            x.as_ptr(),
+            1,
+            k as isize,
+            w.as_ptr(),
+            k as isize,
+            1,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism(threads, n * k * out),
+        )
     };
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&data[a..b]),
-        None => candle_core::bail!("{what}: needs a contiguous input"),
-    }
-}
-
-/// `x (n, in) -> x W^T + b`, W in PyTorch's (out, in) layout, the GEMM split over `threads`.
-pub struct LinearOp {
-    pub threads: usize,
-}
-
-impl CustomOp3 for LinearOp {
-    fn name(&self) -> &'static str {
-        "mapmae-linear"
-    }
-
-    fn cpu_fwd(
-        &self,
-        xs: &CpuStorage,
-        xl: &Layout,
-        ws: &CpuStorage,
-        wl: &Layout,
-        bs: &CpuStorage,
-        bl: &Layout,
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (n, k) = xl.shape().dims2()?;
-        let (out, k2) = wl.shape().dims2()?;
-        if k != k2 || bl.shape().elem_count() != out {
-            candle_core::bail!(
-                "mapmae-linear: shapes ({n}, {k}) x ({out}, {k2})^T + ({})",
-                bl.shape().elem_count()
-            );
-        }
-        let x = contiguous(xs, xl, "linear input")?;
-        let w = contiguous(ws, wl, "linear weight")?;
-        let b = contiguous(bs, bl, "linear bias")?;
-        let mut dst = Vec::with_capacity(n * out);
-        for _ in 0..n {
-            dst.extend_from_slice(b);
-        }
-        if n > 0 && k > 0 {
-            // SAFETY: dst is (n, out) row-major, x is (n, k) row-major, and rhs[kk][j] =
-            // w[j * k + kk]; every index stays inside the three buffers sized above.
-            unsafe {
-                gemm(
-                    n,
-                    out,
-                    k,
-                    dst.as_mut_ptr(),
-                    1,
-                    out as isize,
-                    true,
-                    x.as_ptr(),
-                    1,
-                    k as isize,
-                    w.as_ptr(),
-                    k as isize,
-                    1,
-                    1.0,
-                    1.0,
-                    false,
-                    false,
-                    false,
-                    if self.threads > 1 {
-                        Parallelism::Rayon(self.threads)
-                    } else {
-                        Parallelism::None
-                    },
-                )
-            };
-        }
-        Ok((CpuStorage::F32(dst), Shape::from((n, out))))
-    }
-}
-
-/// Scaled dot-product attention over a (tokens, 3 * width) qkv matrix.
-pub struct AttentionOp {
-    pub spans: Vec<Span>,
-    pub heads: usize,
-    pub head_dim: usize,
 }
 
 struct SendPtr(*mut f32);
-// SAFETY: each (sequence, head) task writes a disjoint set of output elements (its rows of its
+// SAFETY: each attention task writes a disjoint set of output elements (its query rows of its
 // head's columns), so sharing the base pointer across threads never aliases a write.
 unsafe impl Send for SendPtr {}
 unsafe impl Sync for SendPtr {}
@@ -111,103 +90,114 @@ impl SendPtr {
     }
 }
 
-impl CustomOp1 for AttentionOp {
-    fn name(&self) -> &'static str {
-        "mapmae-attention"
-    }
+/// One attention task: `rows` query rows starting `first` rows into sequence `span`.
+#[derive(Clone, Copy)]
+struct Task {
+    span: Span,
+    head: usize,
+    first: usize,
+    rows: usize,
+}
 
-    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (tokens, three_w) = l.shape().dims2()?;
-        let (h, hd) = (self.heads, self.head_dim);
-        let w = h * hd;
-        if three_w != 3 * w {
-            candle_core::bail!("mapmae-attention: qkv width {three_w} != 3 * {h} * {hd}");
+/// Scaled dot-product attention over a (tokens, 3 * width) qkv matrix into `out`
+/// (tokens, width); `spans` partition the rows into sequences.
+pub(crate) fn attention(
+    qkv: &[f32],
+    out: &mut [f32],
+    spans: &[Span],
+    (heads, head_dim): (usize, usize),
+    simd: Simd,
+) {
+    let w = heads * head_dim;
+    let row = 3 * w;
+    let tokens = out.len() / w.max(1);
+    assert!(
+        qkv.len() == tokens * row && out.len() == tokens * w,
+        "attention: qkv {} and output {} do not fit width {w}",
+        qkv.len(),
+        out.len()
+    );
+    assert!(
+        spans.iter().all(|s| s.offset + s.len <= tokens),
+        "attention: a span exceeds {tokens} tokens"
+    );
+    let dst = SendPtr(out.as_mut_ptr());
+    let scale = 1.0 / (head_dim as f32).sqrt();
+    let mut tasks = Vec::new();
+    for &span in spans.iter().filter(|s| s.len > 0) {
+        let blocks = span.len.div_ceil(QUERY_BLOCK);
+        let per = span.len.div_ceil(blocks);
+        for head in 0..heads {
+            for first in (0..span.len).step_by(per) {
+                tasks.push(Task {
+                    span,
+                    head,
+                    first,
+                    rows: per.min(span.len - first),
+                });
+            }
         }
-        if let Some(bad) = self.spans.iter().find(|sp| sp.offset + sp.len > tokens) {
-            candle_core::bail!("mapmae-attention: span {bad:?} exceeds {tokens} tokens");
-        }
-        let qkv = contiguous(s, l, "attention input")?;
-        let mut out = vec![0f32; tokens * w];
-        let dst = SendPtr(out.as_mut_ptr());
-        let scale = 1.0 / (hd as f32).sqrt();
-        let tasks: Vec<(Span, usize)> = self
-            .spans
-            .iter()
-            .flat_map(|&sp| (0..h).map(move |head| (sp, head)))
-            .filter(|(sp, _)| sp.len > 0)
-            .collect();
-        tasks
-            .par_iter()
-            .for_each_init(Vec::new, |scores, &(sp, head)| {
-                let len = sp.len;
-                scores.clear();
-                scores.resize(len * len, 0.0);
-                let row = 3 * w;
-                let base = sp.offset * row + head * hd;
-                // SAFETY: q, k, v rows of this span lie inside qkv (checked above); scores is
-                // len x len; the output block rows offset..offset+len, columns head*hd..+hd are
-                // written by this task only.
-                unsafe {
-                    let q = qkv.as_ptr().add(base);
-                    let k = qkv.as_ptr().add(base + w);
-                    let v = qkv.as_ptr().add(base + 2 * w);
-                    gemm(
-                        len,
-                        len,
-                        hd,
-                        scores.as_mut_ptr(),
-                        1,
-                        len as isize,
-                        false,
-                        q,
-                        1,
-                        row as isize,
-                        k,
-                        row as isize,
-                        1,
-                        0.0,
-                        scale,
-                        false,
-                        false,
-                        false,
-                        Parallelism::None,
-                    );
-                    for r in scores.chunks_mut(len) {
-                        let m = r.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                        let mut sum = 0.0;
-                        for x in r.iter_mut() {
-                            *x = exp_neg(*x - m);
-                            sum += *x;
-                        }
-                        let inv = 1.0 / sum;
-                        for x in r.iter_mut() {
-                            *x *= inv;
-                        }
-                    }
-                    let o = dst.get().add(sp.offset * w + head * hd);
-                    gemm(
-                        len,
-                        hd,
-                        len,
-                        o,
-                        1,
-                        w as isize,
-                        false,
-                        scores.as_ptr(),
-                        1,
-                        len as isize,
-                        v,
-                        1,
-                        row as isize,
-                        0.0,
-                        1.0,
-                        false,
-                        false,
-                        false,
-                        Parallelism::None,
-                    );
-                }
-            });
-        Ok((CpuStorage::F32(out), Shape::from((tokens, w))))
     }
+    tasks
+        .par_iter()
+        .for_each_init(Vec::new, |scores: &mut Vec<f32>, t| {
+            let len = t.span.len;
+            scores.clear();
+            scores.resize(t.rows * len, 0.0);
+            let base = t.span.offset * row + t.head * head_dim;
+            // SAFETY: the q, k and v rows of this span lie inside qkv (checked above); scores is
+            // rows x len; the output block (this task's query rows, columns head*hd..+hd) is
+            // written by this task only.
+            unsafe {
+                let q = qkv.as_ptr().add(base + t.first * row);
+                let k = qkv.as_ptr().add(base + w);
+                let v = qkv.as_ptr().add(base + 2 * w);
+                gemm(
+                    t.rows,
+                    len,
+                    head_dim,
+                    scores.as_mut_ptr(),
+                    1,
+                    len as isize,
+                    false,
+                    q,
+                    1,
+                    row as isize,
+                    k,
+                    row as isize,
+                    1,
+                    0.0,
+                    scale,
+                    false,
+                    false,
+                    false,
+                    Parallelism::None,
+                );
+                simd.softmax_rows(scores, len);
+                let o = dst
+                    .get()
+                    .add((t.span.offset + t.first) * w + t.head * head_dim);
+                gemm(
+                    t.rows,
+                    head_dim,
+                    len,
+                    o,
+                    1,
+                    w as isize,
+                    false,
+                    scores.as_ptr(),
+                    1,
+                    len as isize,
+                    v,
+                    1,
+                    row as isize,
+                    0.0,
+                    1.0,
+                    false,
+                    false,
+                    false,
+                    Parallelism::None,
+                );
+            }
+        });
 }

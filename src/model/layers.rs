@@ -6,8 +6,8 @@
 //! by length, so equal-length sequences still share one batched matmul).
 
 use super::error::{ModelError, Result};
-use super::gelu::{self, Simd};
-use super::kernels::{AttentionOp, LinearOp};
+use super::fused::Cpu;
+use super::simd::Simd;
 use candle_core::{Device, Tensor, D};
 use candle_nn::{Init, VarBuilder};
 
@@ -18,43 +18,58 @@ pub enum Mode {
     Training,
 }
 
-/// Which implementation runs each op, chosen once when a model is built, so a forward never
-/// re-inspects the device, the CPU's features or the environment.
+/// Which implementation runs the forward, chosen once when a model is built, so a forward
+/// never re-inspects the device, the CPU's features or the environment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Kernels {
     mode: Mode,
-    /// Threads of the fused linear and attention CPU kernels; `None` runs candle's ops.
-    fused: Option<usize>,
-    /// The vectorised GELU at this level; `None` runs candle's `gelu_erf`.
-    gelu: Option<Simd>,
+    /// The CPU inference forward on plain buffers (`super::fused`); `None` runs candle's ops.
+    cpu: Option<Cpu>,
 }
 
 impl Kernels {
     /// The fastest correct choice for `mode` on `device`. The hand-written kernels are CPU f32
     /// and forward-only, so training and other devices get candle's ops. `MAPMAE_CANDLE_OPS`
-    /// (any value) swaps the fused linear and attention kernels for candle's, to time one
-    /// against the other.
+    /// (any value) runs candle's ops instead, to time one against the other.
     pub fn select(mode: Mode, device: &Device) -> Kernels {
         let cpu_inference = mode == Mode::Inference && device.is_cpu();
         Kernels {
             mode,
-            fused: (cpu_inference && std::env::var_os("MAPMAE_CANDLE_OPS").is_none())
-                .then(candle_core::utils::get_num_threads),
-            gelu: cpu_inference.then(Simd::detect),
+            cpu: (cpu_inference && std::env::var_os("MAPMAE_CANDLE_OPS").is_none()).then(|| Cpu {
+                threads: candle_core::utils::get_num_threads(),
+                simd: Simd::detect(),
+            }),
         }
     }
 
     /// candle's ops only, in `mode`: the reference the fused kernels are tested against.
     pub fn candle(mode: Mode) -> Kernels {
+        Kernels { mode, cpu: None }
+    }
+
+    /// The CPU inference kernels with their elementwise passes at `simd` (a level of
+    /// [`Simd::available`]), to test or time one level against another on one host.
+    pub fn cpu_at(simd: Simd) -> Kernels {
         Kernels {
-            mode,
-            fused: None,
-            gelu: None,
+            mode: Mode::Inference,
+            cpu: Some(Cpu {
+                threads: candle_core::utils::get_num_threads(),
+                simd,
+            }),
         }
     }
 
     pub fn mode(&self) -> Mode {
         self.mode
+    }
+
+    /// The instruction-set level of the CPU kernels, `None` when candle's ops run.
+    pub fn simd(&self) -> Option<Simd> {
+        self.cpu.map(|c| c.simd)
+    }
+
+    pub(crate) fn cpu(&self) -> Option<Cpu> {
+        self.cpu
     }
 }
 
@@ -99,8 +114,8 @@ pub(crate) fn normal_init() -> Init {
 
 #[derive(Debug, Clone)]
 pub struct Linear {
-    weight: Tensor,
-    bias: Tensor,
+    pub(super) weight: Tensor,
+    pub(super) bias: Tensor,
 }
 
 impl Linear {
@@ -118,17 +133,6 @@ impl Linear {
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         Ok(x.matmul(&self.weight.t()?)?.broadcast_add(&self.bias)?)
     }
-
-    /// Same result; with the fused kernels the bias is folded into the GEMM.
-    pub fn forward_with(&self, x: &Tensor, kernels: Kernels) -> Result<Tensor> {
-        match kernels.fused {
-            Some(threads) => {
-                let x = x.contiguous()?;
-                Ok(x.apply_op3_no_bwd(&self.weight, &self.bias, &LinearOp { threads })?)
-            }
-            None => self.forward(x),
-        }
-    }
 }
 
 fn xavier(fan_in: usize, fan_out: usize) -> Init {
@@ -141,9 +145,9 @@ fn xavier(fan_in: usize, fan_out: usize) -> Init {
 
 #[derive(Debug, Clone)]
 pub struct LayerNorm {
-    weight: Tensor,
-    bias: Tensor,
-    eps: f64,
+    pub(super) weight: Tensor,
+    pub(super) bias: Tensor,
+    pub(super) eps: f64,
 }
 
 impl LayerNorm {
@@ -179,14 +183,14 @@ impl LayerNorm {
 /// One pre-norm ViT layer with query/key/value fused into a single projection at load time.
 #[derive(Debug, Clone)]
 pub struct Block {
-    norm1: LayerNorm,
-    qkv: Linear,
-    out: Linear,
-    norm2: LayerNorm,
-    fc1: Linear,
-    fc2: Linear,
-    heads: usize,
-    width: usize,
+    pub(super) norm1: LayerNorm,
+    pub(super) qkv: Linear,
+    pub(super) out: Linear,
+    pub(super) norm2: LayerNorm,
+    pub(super) fc1: Linear,
+    pub(super) fc2: Linear,
+    pub(super) heads: usize,
+    pub(super) width: usize,
 }
 
 /// A run of tokens belonging to one sequence: rows `offset..offset + len` of the token matrix.
@@ -219,28 +223,16 @@ impl Block {
         })
     }
 
-    /// x: (tokens, width); `spans` partition the rows into sequences.
-    pub fn forward(&self, x: &Tensor, spans: &[Span], kernels: Kernels) -> Result<Tensor> {
-        let mode = kernels.mode;
+    /// x: (tokens, width); `spans` partition the rows into sequences. candle's ops, with a
+    /// backward pass in training; inference on CPU runs [`Cpu::block`] instead.
+    pub fn forward(&self, x: &Tensor, spans: &[Span], mode: Mode) -> Result<Tensor> {
         let h = self.norm1.forward(x, mode)?;
-        let qkv = self.qkv.forward_with(&h, kernels)?;
-        let head_dim = self.width / self.heads;
-        let att = match kernels.fused {
-            Some(_) => qkv.contiguous()?.apply_op1_no_bwd(&AttentionOp {
-                spans: spans.to_vec(),
-                heads: self.heads,
-                head_dim,
-            })?,
-            None => attention(&qkv, spans, self.heads, head_dim, mode)?,
-        };
-        let x = (x + self.out.forward_with(&att, kernels)?)?;
+        let qkv = self.qkv.forward(&h)?;
+        let att = attention(&qkv, spans, self.heads, self.width / self.heads, mode)?;
+        let x = (x + self.out.forward(&att)?)?;
         let h = self.norm2.forward(&x, mode)?;
-        let h = self.fc1.forward_with(&h, kernels)?;
-        let h = match kernels.gelu {
-            Some(simd) => gelu::gelu(&h, simd)?,
-            None => h.gelu_erf()?,
-        };
-        Ok((&x + self.fc2.forward_with(&h, kernels)?)?)
+        let h = self.fc1.forward(&h)?.gelu_erf()?;
+        Ok((&x + self.fc2.forward(&h)?)?)
     }
 }
 

@@ -7,6 +7,7 @@
 
 use super::config::MaeConfig;
 use super::error::{ModelError, Result};
+use super::fused::{Cpu, View};
 use super::layers::{get, normal_init, Block, Kernels, LayerNorm, Linear, Mode, Span};
 use super::weights::sincos_table;
 use candle_core::{DType, Device, Tensor};
@@ -212,6 +213,9 @@ impl Mae {
             .iter()
             .map(|v| self.check_visible(v))
             .collect::<Result<Vec<_>>>()?;
+        if let Some(cpu) = self.kernels.cpu() {
+            return self.encode_cpu(cpu, pixel_values, sets);
+        }
         let l = self.cfg.num_patches();
         let d = self.cfg.hidden_size;
 
@@ -224,14 +228,10 @@ impl Mae {
             .collect();
         let total_vis = flat.len();
         // Token matrix: per image, cls then its visible patches (ascending patch index).
+        let spans = encoder_spans(&sets);
         let mut order: Vec<u32> = Vec::with_capacity(total_vis + b);
-        let mut spans = Vec::with_capacity(b);
         let mut k = 0u32;
         for s in &sets {
-            spans.push(Span {
-                offset: order.len(),
-                len: s.len() + 1,
-            });
             order.push(total_vis as u32); // the cls row
             for _ in s {
                 order.push(k);
@@ -256,7 +256,7 @@ impl Mae {
         let order = Tensor::from_vec(order, n, &self.device)?;
         let mut x = src.index_select(&order, 0)?; // (tokens, D)
         for block in &self.encoder {
-            x = block.forward(&x, &spans, self.kernels)?;
+            x = block.forward(&x, &spans, self.kernels.mode())?;
         }
         let x = self.encoder_norm.forward(&x, self.kernels.mode())?;
         debug_assert_eq!(x.dims(), &[n, d]);
@@ -269,44 +269,138 @@ impl Mae {
 
     /// The decoder: mask tokens at hidden patches, then per-patch pixel predictions (B, L, p*p*C).
     pub fn decode(&self, latent: &Latent) -> Result<Tensor> {
+        if let Some(cpu) = self.kernels.cpu() {
+            return self.decode_cpu(cpu, latent);
+        }
         let l = self.cfg.num_patches();
         let dd = self.cfg.decoder_hidden_size;
         let b = latent.spans.len();
         let y = self.decoder_embed.forward(&latent.tokens)?; // (tokens, Dd)
         let mask_row = y.dim(0)? as u32;
         let src = Tensor::cat(&[&y, &self.mask_token], 0)?;
-        let mut idx = Vec::with_capacity(b * (l + 1));
-        for (span, set) in latent.spans.iter().zip(&latent.visible) {
-            idx.push(span.offset as u32);
-            let mut next = set.iter().peekable();
-            let mut k = 0u32;
-            for j in 0..l {
-                if next.peek() == Some(&&j) {
-                    next.next();
-                    k += 1;
-                    idx.push(span.offset as u32 + k);
-                } else {
-                    idx.push(mask_row);
-                }
-            }
-        }
+        let idx = decoder_rows(latent, l, mask_row as usize);
+        let idx: Vec<u32> = idx.into_iter().map(|i| i as u32).collect();
         let idx = Tensor::from_vec(idx, b * (l + 1), &self.device)?;
         let x = src.index_select(&idx, 0)?.reshape((b, l + 1, dd))?;
         let x = x.broadcast_add(&self.decoder_pos_embed.unsqueeze(0)?)?;
         let mut x = x.reshape((b * (l + 1), dd))?;
-        let spans: Vec<Span> = (0..b)
-            .map(|i| Span {
-                offset: i * (l + 1),
-                len: l + 1,
-            })
-            .collect();
+        let spans = decoder_spans(b, l);
         for block in &self.decoder {
-            x = block.forward(&x, &spans, self.kernels)?;
+            x = block.forward(&x, &spans, self.kernels.mode())?;
         }
         let x = self.decoder_norm.forward(&x, self.kernels.mode())?;
         let x = self.decoder_pred.forward(&x)?; // (B*(L+1), p*p*C)
         let x = x.reshape((b, l + 1, self.cfg.patch_dim()))?;
         Ok(x.narrow(1, 1, l)?.contiguous()?)
+    }
+
+    /// [`Mae::encode`] on the CPU kernels: the same token layout, built on plain buffers.
+    fn encode_cpu(&self, cpu: Cpu, pixel_values: &Tensor, sets: Vec<Vec<usize>>) -> Result<Latent> {
+        let (c, s, p) = (
+            self.cfg.num_channels,
+            self.cfg.image_size,
+            self.cfg.patch_size,
+        );
+        let (g, d, cpp) = (s / p, self.cfg.hidden_size, self.cfg.num_channels * p * p);
+        let spans = encoder_spans(&sets);
+        let n = spans.last().map_or(0, |sp| sp.offset + sp.len);
+        let pixels = pixel_values.contiguous()?;
+        let pixels = View::of(&pixels)?;
+        let pixels = pixels.slice();
+        // Visible patch vectors only, in the conv weight's (c, i, j) order: the encoder never
+        // looks at the masked ones.
+        let total_vis = n - sets.len();
+        let mut patches = vec![0f32; total_vis * cpp];
+        let mut rows = patches.chunks_exact_mut(cpp);
+        for (bi, set) in sets.iter().enumerate() {
+            for (&j, row) in set.iter().zip(&mut rows) {
+                let (pr, pc) = (j / g, j % g);
+                for ch in 0..c {
+                    for i in 0..p {
+                        let src = ((bi * c + ch) * s + pr * p + i) * s + pc * p;
+                        let dst = (ch * p + i) * p;
+                        row[dst..dst + p].copy_from_slice(&pixels[src..src + p]);
+                    }
+                }
+            }
+        }
+        let emb = cpu.linear(&self.patch_embed, &patches, false)?;
+        drop(patches);
+        let (cls, pos) = (View::of(&self.cls_token)?, View::of(&self.pos_embed)?);
+        let (cls, pos) = (cls.slice(), pos.slice());
+        let mut x = vec![0f32; n * d];
+        let mut e = emb.chunks_exact(d);
+        for (span, set) in spans.iter().zip(&sets) {
+            let rows = &mut x[span.offset * d..(span.offset + span.len) * d];
+            let (head, rest) = rows.split_at_mut(d);
+            add_into(head, cls, &pos[..d]);
+            for ((&j, row), er) in set.iter().zip(rest.chunks_exact_mut(d)).zip(&mut e) {
+                add_into(row, er, &pos[(j + 1) * d..(j + 2) * d]);
+            }
+        }
+        drop(emb);
+        for block in &self.encoder {
+            cpu.block(block, &mut x, &spans)?;
+        }
+        let x = cpu.layer_norm(&self.encoder_norm, &x)?;
+        Ok(Latent {
+            tokens: Tensor::from_vec(x, (n, d), &self.device)?,
+            spans,
+            visible: sets,
+        })
+    }
+
+    /// [`Mae::decode`] on the CPU kernels. The prediction head skips the cls rows, which the
+    /// output drops anyway.
+    fn decode_cpu(&self, cpu: Cpu, latent: &Latent) -> Result<Tensor> {
+        let l = self.cfg.num_patches();
+        let (d, dd, pd) = (
+            self.cfg.hidden_size,
+            self.cfg.decoder_hidden_size,
+            self.cfg.patch_dim(),
+        );
+        let b = latent.spans.len();
+        let tokens = latent.tokens.contiguous()?;
+        let n = tokens.dim(0)?;
+        if tokens.dims() != [n, d] || latent.visible.len() != b {
+            return Err(ModelError::Invalid(format!(
+                "latent of shape {:?} with {b} spans does not fit a {d}-wide encoder",
+                tokens.dims()
+            )));
+        }
+        let tokens = View::of(&tokens)?;
+        let y = cpu.linear(&self.decoder_embed, tokens.slice(), false)?;
+        let (mask, pos) = (
+            View::of(&self.mask_token)?,
+            View::of(&self.decoder_pos_embed)?,
+        );
+        let (mask, pos) = (mask.slice(), pos.slice());
+        let rows = decoder_rows(latent, l, n);
+        let mut x = vec![0f32; b * (l + 1) * dd];
+        for (i, (row, &src)) in x.chunks_exact_mut(dd).zip(&rows).enumerate() {
+            let from = if src == n {
+                mask
+            } else {
+                &y[src * dd..(src + 1) * dd]
+            };
+            let j = i % (l + 1);
+            add_into(row, from, &pos[j * dd..(j + 1) * dd]);
+        }
+        drop(y);
+        let spans = decoder_spans(b, l);
+        for block in &self.decoder {
+            cpu.block(block, &mut x, &spans)?;
+        }
+        let h = cpu.layer_norm(&self.decoder_norm, &x)?;
+        drop(x);
+        let patch_rows: Vec<f32> = h
+            .chunks_exact((l + 1) * dd)
+            .flat_map(|img| &img[dd..])
+            .copied()
+            .collect();
+        drop(h);
+        let out = cpu.linear(&self.decoder_pred, &patch_rows, false)?;
+        Ok(Tensor::from_vec(out, (b, l, pd), &self.device)?)
     }
 
     /// Hugging Face's interface: keep the `floor(L * (1 - mask_ratio))` patches with the
@@ -394,5 +488,58 @@ fn fixed_table(
         Ok(t.reshape((rows, dim))?)
     } else {
         Ok(Tensor::from_vec(table, (rows, dim), device)?)
+    }
+}
+
+/// Encoder sequences: per image, its cls row then its visible patches.
+fn encoder_spans(sets: &[Vec<usize>]) -> Vec<Span> {
+    let mut offset = 0;
+    sets.iter()
+        .map(|s| {
+            let span = Span {
+                offset,
+                len: s.len() + 1,
+            };
+            offset += span.len;
+            span
+        })
+        .collect()
+}
+
+/// Decoder sequences: every image has all `l` patches plus cls.
+fn decoder_spans(b: usize, l: usize) -> Vec<Span> {
+    (0..b)
+        .map(|i| Span {
+            offset: i * (l + 1),
+            len: l + 1,
+        })
+        .collect()
+}
+
+/// For each decoder row (per image: cls, then patches 0..l), the latent row it starts from,
+/// or `mask_row` for a hidden patch (the mask token).
+fn decoder_rows(latent: &Latent, l: usize, mask_row: usize) -> Vec<usize> {
+    let mut idx = Vec::with_capacity(latent.spans.len() * (l + 1));
+    for (span, set) in latent.spans.iter().zip(&latent.visible) {
+        idx.push(span.offset);
+        let mut next = set.iter().peekable();
+        let mut k = 0;
+        for j in 0..l {
+            if next.peek() == Some(&&j) {
+                next.next();
+                k += 1;
+                idx.push(span.offset + k);
+            } else {
+                idx.push(mask_row);
+            }
+        }
+    }
+    idx
+}
+
+/// `dst = a + b`, elementwise.
+fn add_into(dst: &mut [f32], a: &[f32], b: &[f32]) {
+    for ((d, &x), &y) in dst.iter_mut().zip(a).zip(b) {
+        *d = x + y;
     }
 }
