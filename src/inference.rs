@@ -9,10 +9,17 @@
 //! `sigma` (unit pixel range, i.e. sigma = 0.02 is about 5 grey levels), run `n` samples, and
 //! report per pixel the variance over the samples summed over the three channels (population
 //! variance, i.e. divided by n). Pixels the caller observed are pasted back and have variance 0.
+//!
+//! Models that output class probabilities ([`OutputKind::ClassLogits`]) answer with the colour
+//! of each pixel's most likely class, so a 3-class map comes back as a clean 3-class map, and
+//! keep the probabilities for who asks. They also give uncertainty from one forward: the
+//! entropy of the class distribution, or one minus its largest probability
+//! ([`UncertaintyMethod`]).
 
 use crate::engine::{Engine, EngineError, JobResult};
 use crate::grid::ClassMap;
 use crate::mapio::{self, EffectiveMask, MapIoError, Modality, Palette, Prepared};
+use crate::model::config::OutputKind;
 use crate::predictor::PredictInput;
 use image::RgbImage;
 use rand::SeedableRng;
@@ -69,20 +76,27 @@ impl AddAssign for Timings {
 }
 
 pub struct Inpainted {
-    /// The model's raw prediction for every pixel, stitched.
+    /// The model's raw prediction for every pixel, stitched; for class-probability models the
+    /// colour of each pixel's most likely class.
     pub prediction: RgbImage,
     /// Prediction with every known pixel pasted back bit-identically.
     pub composite: RgbImage,
+    /// Class-probability models only: P(occupied), P(free), P(outside) of every pixel in its
+    /// red, green and blue channel, as round(255 p). At observed pixels they are the model's
+    /// own reconstruction, not the observation.
+    pub probabilities: Option<RgbImage>,
     pub timings: Timings,
 }
 
 fn unit_pixels(img: &RgbImage) -> Vec<f32> {
     let hw = (img.width() * img.height()) as usize;
     let mut out = vec![0f32; 3 * hw];
-    for (i, p) in img.pixels().enumerate() {
-        for c in 0..3 {
-            out[c * hw + i] = p.0[c] as f32 / 255.0;
-        }
+    let (r, rest) = out.split_at_mut(hw);
+    let (g, b) = rest.split_at_mut(hw);
+    for (i, p) in img.as_raw().chunks_exact(3).enumerate() {
+        r[i] = p[0] as f32 / 255.0;
+        g[i] = p[1] as f32 / 255.0;
+        b[i] = p[2] as f32 / 255.0;
     }
     out
 }
@@ -101,14 +115,52 @@ fn frame_inputs(prepared: &Prepared) -> Vec<PredictInput> {
         .collect()
 }
 
+/// A unit-range (3, side, side) prediction as RGB8, rounded half away from zero like
+/// `model::imaging::unit_chw_to_rgb` (the tests hold the two equal), but without a `roundf`
+/// library call per value: on the request path that call was the largest cost of turning a
+/// prediction back into pixels.
 fn to_rgb(unit: &[f32], side: usize) -> RgbImage {
-    crate::model::imaging::unit_chw_to_rgb(unit, side, side)
+    let hw = side * side;
+    let (r, rest) = unit.split_at(hw);
+    let (g, b) = rest.split_at(hw);
+    let mut raw = Vec::with_capacity(3 * hw);
+    for ((&r, &g), &b) in r.iter().zip(g).zip(&b[..hw]) {
+        raw.extend_from_slice(&[unit_to_u8(r), unit_to_u8(g), unit_to_u8(b)]);
+    }
+    RgbImage::from_raw(side as u32, side as u32, raw).expect("3 bytes per pixel of a side^2 map")
 }
 
-/// Runs every frame of the map (as one job when it fits a batch, else one job per frame).
-pub async fn inpaint(engine: &Engine, prepared: &Prepared) -> Result<Inpainted, InferenceError> {
+/// `(v * 255).round().clamp(0, 255) as u8` by truncation: after the clamp `c - trunc(c)` is
+/// exact, so comparing it with 0.5 rounds ties away from zero as `round` does; NaN gives 0.
+fn unit_to_u8(v: f32) -> u8 {
+    let c = (v * 255.0).clamp(0.0, 255.0);
+    let t = c as u8;
+    t + u8::from(c - t as f32 >= 0.5)
+}
+
+/// The colour of the largest of each pixel's three channels (the first of equals), as RGB8:
+/// the most likely class of a class-probability output.
+fn argmax_rgb(unit: &[f32], side: usize) -> RgbImage {
+    let hw = side * side;
+    let (r, rest) = unit.split_at(hw);
+    let (g, b) = rest.split_at(hw);
+    let mut raw = Vec::with_capacity(3 * hw);
+    for ((&r, &g), &b) in r.iter().zip(g).zip(&b[..hw]) {
+        raw.extend_from_slice(match (r >= g && r >= b, g >= b) {
+            (true, _) => &[255, 0, 0],
+            (false, true) => &[0, 255, 0],
+            (false, false) => &[0, 0, 255],
+        });
+    }
+    RgbImage::from_raw(side as u32, side as u32, raw).expect("3 bytes per pixel of a side^2 map")
+}
+
+/// Every frame's unit-range output, in frame order.
+async fn frame_outputs(
+    engine: &Engine,
+    prepared: &Prepared,
+) -> Result<(Vec<Vec<f32>>, Timings), InferenceError> {
     let inputs = frame_inputs(prepared);
-    let side = engine.predictor().image_size();
     let max = engine.config().max_batch;
     let mut timings = Timings::default();
     let mut outputs = Vec::with_capacity(inputs.len());
@@ -117,21 +169,101 @@ pub async fn inpaint(engine: &Engine, prepared: &Prepared) -> Result<Inpainted, 
         timings += Timings::from(&r);
         outputs.extend(r.outputs);
     }
-    let preds: Vec<RgbImage> = outputs.iter().map(|o| to_rgb(o, side)).collect();
-    let prediction = mapio::unframe(&prepared.framed.framing, &preds)?;
+    Ok((outputs, timings))
+}
+
+/// Whether the served model outputs class probabilities.
+pub fn has_class_probabilities(engine: &Engine) -> bool {
+    engine.predictor().output_kind() == OutputKind::ClassLogits
+}
+
+/// Runs every frame of the map (as one job when it fits a batch, else one job per frame).
+pub async fn inpaint(engine: &Engine, prepared: &Prepared) -> Result<Inpainted, InferenceError> {
+    let side = engine.predictor().image_size();
+    let (outputs, timings) = frame_outputs(engine, prepared).await?;
+    let framing = &prepared.framed.framing;
+    let raw: Vec<RgbImage> = outputs.iter().map(|o| to_rgb(o, side)).collect();
+    let (prediction, probabilities) = if has_class_probabilities(engine) {
+        let classes: Vec<RgbImage> = outputs.iter().map(|o| argmax_rgb(o, side)).collect();
+        (
+            mapio::unframe(framing, &classes)?,
+            Some(mapio::unframe(framing, &raw)?),
+        )
+    } else {
+        (mapio::unframe(framing, &raw)?, None)
+    };
     let composite = mapio::composite(&prepared.input.rgb, &prepared.input.known, &prediction)?;
     Ok(Inpainted {
         prediction,
         composite,
+        probabilities,
         timings,
     })
 }
 
+/// How per-pixel uncertainty is computed.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    utoipa::ToSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum UncertaintyMethod {
+    /// The paper's: variance over `n` forwards on noise-perturbed inputs, summed over the
+    /// three channels (any model).
+    #[default]
+    NoiseVariance,
+    /// Entropy of the class distribution divided by ln 3, so 0 (certain) to 1 (uniform); one
+    /// forward, class-probability models only.
+    Entropy,
+    /// One minus the largest class probability, 0 to 2/3; one forward, class-probability
+    /// models only.
+    OneMinusMax,
+}
+
+impl UncertaintyMethod {
+    pub fn needs_class_probabilities(self) -> bool {
+        self != UncertaintyMethod::NoiseVariance
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            UncertaintyMethod::NoiseVariance => "noise_variance",
+            UncertaintyMethod::Entropy => "entropy",
+            UncertaintyMethod::OneMinusMax => "one_minus_max",
+        }
+    }
+
+    /// The uncertainty of one pixel's class probabilities (`None` for noise variance, which
+    /// needs several forwards).
+    pub fn of_probabilities(self, p: [f32; 3]) -> Option<f32> {
+        match self {
+            UncertaintyMethod::NoiseVariance => None,
+            UncertaintyMethod::Entropy => {
+                let h: f32 = p.iter().filter(|&&q| q > 0.0).map(|&q| -q * q.ln()).sum();
+                Some((h / 3f32.ln()).clamp(0.0, 1.0))
+            }
+            UncertaintyMethod::OneMinusMax => {
+                Some((1.0 - p[0].max(p[1]).max(p[2])).clamp(0.0, 1.0))
+            }
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UncertaintyParams {
+    /// Forwards of the noise method (unused by the one-forward methods).
     pub samples: usize,
+    /// Noise of the noise method (unused by the one-forward methods).
     pub sigma: f32,
     pub seed: u64,
+    pub method: UncertaintyMethod,
 }
 
 impl Default for UncertaintyParams {
@@ -140,6 +272,7 @@ impl Default for UncertaintyParams {
             samples: DEFAULT_SAMPLES,
             sigma: DEFAULT_SIGMA,
             seed: 0,
+            method: UncertaintyMethod::NoiseVariance,
         }
     }
 }
@@ -163,10 +296,11 @@ impl UncertaintyParams {
 }
 
 pub struct Uncertainty {
-    /// Per map pixel, variance summed over channels; 0 at known pixels (see
-    /// [`uncertainty_raw`] for the model's own variance there).
+    /// Per map pixel, the method's uncertainty (variance summed over channels for the noise
+    /// method); 0 at known pixels (see [`uncertainty_raw`] for the model's own value there).
     pub variance: Vec<f32>,
-    /// Mean prediction with the known pixels pasted back.
+    /// Mean prediction with the known pixels pasted back (for the one-forward methods, the
+    /// prediction itself: the most likely class's colour).
     pub mean_composite: RgbImage,
     pub timings: Timings,
 }
@@ -196,6 +330,9 @@ pub async fn uncertainty_raw(
     params: &UncertaintyParams,
 ) -> Result<Uncertainty, InferenceError> {
     params.validate()?;
+    if params.method.needs_class_probabilities() {
+        return probability_uncertainty(engine, prepared, params.method).await;
+    }
     let side = engine.predictor().image_size();
     let hw = side * side;
     let normal =
@@ -252,6 +389,53 @@ pub async fn uncertainty_raw(
         mean_composite,
         timings,
     })
+}
+
+/// The one-forward methods: the uncertainty of each pixel's class probabilities.
+async fn probability_uncertainty(
+    engine: &Engine,
+    prepared: &Prepared,
+    method: UncertaintyMethod,
+) -> Result<Uncertainty, InferenceError> {
+    check_method(engine, method)?;
+    let side = engine.predictor().image_size();
+    let hw = side * side;
+    let (outputs, timings) = frame_outputs(engine, prepared).await?;
+    let values: Vec<Vec<f32>> = outputs
+        .iter()
+        .map(|o| {
+            (0..hw)
+                .map(|i| {
+                    method
+                        .of_probabilities([o[i], o[hw + i], o[2 * hw + i]])
+                        .unwrap_or(0.0)
+                })
+                .collect()
+        })
+        .collect();
+    let classes: Vec<RgbImage> = outputs.iter().map(|o| argmax_rgb(o, side)).collect();
+    let framing = &prepared.framed.framing;
+    let variance = mapio::unframe_values(framing, &values)?;
+    let prediction = mapio::unframe(framing, &classes)?;
+    let mean_composite = mapio::composite(&prepared.input.rgb, &prepared.input.known, &prediction)?;
+    Ok(Uncertainty {
+        variance,
+        mean_composite,
+        timings,
+    })
+}
+
+/// A clear refusal when a method needs class probabilities the served model does not give.
+pub fn check_method(engine: &Engine, method: UncertaintyMethod) -> Result<(), InferenceError> {
+    if method.needs_class_probabilities() && !has_class_probabilities(engine) {
+        return Err(InferenceError::Params(format!(
+            "uncertainty method `{}` needs a model that outputs class probabilities; the served \
+             model `{}` paints RGB, so use `noise_variance`",
+            method.name(),
+            engine.predictor().id()
+        )));
+    }
+    Ok(())
 }
 
 /// Which variance a planning prediction also needs.
@@ -354,11 +538,75 @@ mod tests {
     }
 
     #[test]
+    fn pixel_conversions_match_the_model_imaging_ones() {
+        let side = 16;
+        let hw = side * side;
+        let mut unit: Vec<f32> = (0..3 * hw)
+            .map(|i| {
+                let k = (i % 260) as f32 - 2.0;
+                // Near every rounding boundary: k/255 and (k +- 0.5)/255, nudged by one ulp.
+                match i % 5 {
+                    0 => k / 255.0,
+                    1 => (k + 0.5) / 255.0,
+                    2 => (k - 0.5) / 255.0,
+                    3 => f32::from_bits(((k + 0.5) / 255.0).to_bits().wrapping_sub(1)),
+                    _ => f32::from_bits(((k + 0.5) / 255.0).to_bits() + 1),
+                }
+            })
+            .collect();
+        unit[0] = f32::NAN;
+        unit[1] = f32::INFINITY;
+        unit[2] = f32::NEG_INFINITY;
+        unit[3] = -0.0;
+        let want = crate::model::imaging::unit_chw_to_rgb(&unit, side, side);
+        assert_eq!(to_rgb(&unit, side), want);
+        let back = unit_pixels(&want);
+        for (i, p) in want.pixels().enumerate() {
+            for c in 0..3 {
+                assert_eq!(back[c * hw + i], p.0[c] as f32 / 255.0);
+            }
+        }
+    }
+
+    #[test]
+    fn argmax_colours_and_probability_uncertainties() {
+        let side = 2;
+        // Pixels: occupied-leaning, free-leaning, outside-leaning, a tie of red and green.
+        let unit = [
+            0.7, 0.1, 0.2, 0.4, // red
+            0.2, 0.8, 0.2, 0.4, // green
+            0.1, 0.1, 0.6, 0.2, // blue
+        ];
+        let img = argmax_rgb(&unit, side);
+        let px: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+        assert_eq!(px, vec![[255, 0, 0], [0, 255, 0], [0, 0, 255], [255, 0, 0]]);
+        let e = |p| UncertaintyMethod::Entropy.of_probabilities(p).unwrap();
+        let m = |p| UncertaintyMethod::OneMinusMax.of_probabilities(p).unwrap();
+        assert!(e([1.0, 0.0, 0.0]).abs() < 1e-6);
+        assert!((e([1.0 / 3.0; 3]) - 1.0).abs() < 1e-5);
+        let h = -(0.5f32 * 0.5f32.ln() * 2.0) / 3f32.ln();
+        assert!((e([0.5, 0.5, 0.0]) - h).abs() < 1e-6);
+        assert!((m([0.5, 0.3, 0.2]) - 0.5).abs() < 1e-6);
+        assert!(m([0.0, 1.0, 0.0]).abs() < 1e-6);
+        assert_eq!(
+            UncertaintyMethod::NoiseVariance.of_probabilities([0.2; 3]),
+            None
+        );
+        assert_eq!(
+            UncertaintyMethod::default(),
+            UncertaintyMethod::NoiseVariance
+        );
+        let parsed: UncertaintyMethod = serde_json::from_str("\"one_minus_max\"").unwrap();
+        assert_eq!(parsed, UncertaintyMethod::OneMinusMax);
+    }
+
+    #[test]
     fn uncertainty_limits_are_checked() {
         let p = |samples, sigma| UncertaintyParams {
             samples,
             sigma,
             seed: 0,
+            ..Default::default()
         };
         assert!(p(2, 0.05).validate().is_ok());
         assert!(p(MAX_SAMPLES, MAX_SIGMA).validate().is_ok());

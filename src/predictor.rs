@@ -7,6 +7,7 @@
 
 use crate::grid::Class;
 use crate::labels::LabelRule;
+use crate::model::config::OutputKind;
 use crate::model::{imaging, Mae, ModelError};
 use candle_core::Tensor;
 
@@ -49,7 +50,13 @@ pub trait MapPredictor: Send + Sync {
     fn labels(&self) -> LabelRule {
         LabelRule::NEAREST
     }
-    /// Unit-range (3, size, size) predictions for every pixel of each input, in input order.
+    /// What [`MapPredictor::predict`]'s three channels hold: painted RGB, or (class-logit
+    /// models) the probabilities of occupied, free and outside, in the channels of their colours.
+    fn output_kind(&self) -> OutputKind {
+        OutputKind::RgbRegression
+    }
+    /// Unit-range (3, size, size) predictions for every pixel of each input, in input order:
+    /// colours, or class probabilities (see [`MapPredictor::output_kind`]).
     fn predict(&self, batch: &[PredictInput]) -> Result<Vec<Vec<f32>>, PredictError>;
 }
 
@@ -106,7 +113,15 @@ impl MapPredictor for MaePredictor {
         true
     }
     fn labels(&self) -> LabelRule {
-        self.labels
+        // Probabilities are labelled by their largest channel, which nearest-colour labelling
+        // is: no fitted offsets apply to them.
+        match self.output_kind() {
+            OutputKind::ClassLogits => LabelRule::NEAREST,
+            OutputKind::RgbRegression => self.labels,
+        }
+    }
+    fn output_kind(&self) -> OutputKind {
+        self.model.config().output
     }
 
     fn predict(&self, batch: &[PredictInput]) -> Result<Vec<Vec<f32>>, PredictError> {
@@ -136,7 +151,10 @@ impl MapPredictor for MaePredictor {
         let logits = self.model.forward(&x, &sets)?;
         let cfg = self.model.config();
         let img = imaging::unpatchify(&logits, cfg.patch_size, cfg.grid(), 3)?;
-        let img = imaging::denormalise_unit(&img)?;
+        let img = match cfg.output {
+            OutputKind::ClassLogits => candle_nn::ops::softmax(&img, 1)?,
+            OutputKind::RgbRegression => imaging::denormalise_unit(&img)?,
+        };
         let flat = img.flatten_all()?.to_vec1::<f32>()?;
         Ok(flat.chunks(3 * hw).map(|c| c.to_vec()).collect())
     }
@@ -320,6 +338,50 @@ mod tests {
             })
             .min()
             .unwrap()
+    }
+
+    #[test]
+    fn class_logit_models_answer_probabilities_labelled_by_their_largest_channel() {
+        use crate::model::{weights, MaeConfig};
+        let mut cfg = MaeConfig::tiny_test();
+        cfg.output = OutputKind::ClassLogits;
+        let dir = tempfile::tempdir().unwrap();
+        weights::write_random_checkpoint(dir.path(), &cfg, 3).unwrap();
+        let mae = Mae::load_dir(dir.path(), &candle_core::Device::Cpu).unwrap();
+        let fitted = LabelRule {
+            bias: [0.0, -0.3, 0.1],
+        };
+        let p = MaePredictor::new(mae, "t").with_labels(fitted);
+        assert_eq!(p.output_kind(), OutputKind::ClassLogits);
+        assert_eq!(p.labels(), LabelRule::NEAREST);
+        let size = cfg.image_size;
+        let hw = size * size;
+        let input = PredictInput {
+            pixels: (0..3 * hw).map(|i| (i % 7) as f32 / 7.0).collect(),
+            visible: vec![0, 5, 9],
+            known: (0..hw).map(|i| i % 3 == 0).collect(),
+        };
+        let out = p.predict(&[input]).unwrap().remove(0);
+        let mut spread = 0f32;
+        for i in 0..hw {
+            let ps = [out[i], out[hw + i], out[2 * hw + i]];
+            assert!(ps.iter().all(|v| (0.0..=1.0).contains(v)), "{ps:?}");
+            assert!((ps.iter().sum::<f32>() - 1.0).abs() < 1e-5, "{ps:?}");
+            spread = spread.max(ps[0] - ps[1]);
+        }
+        assert!(
+            spread > 1e-4,
+            "random logits should not give a uniform answer"
+        );
+        let rgb = MaeConfig::tiny_test();
+        let dir = tempfile::tempdir().unwrap();
+        weights::write_random_checkpoint(dir.path(), &rgb, 3).unwrap();
+        let mae = Mae::load_dir(dir.path(), &candle_core::Device::Cpu).unwrap();
+        let p = MaePredictor::new(mae, "t").with_labels(fitted);
+        assert_eq!(
+            (p.output_kind(), p.labels()),
+            (OutputKind::RgbRegression, fitted)
+        );
     }
 
     #[test]

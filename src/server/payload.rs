@@ -40,6 +40,7 @@ pub fn uncertainty_params(
         samples: n.unwrap_or(inference::DEFAULT_SAMPLES),
         sigma: sigma.map(narrow).unwrap_or(inference::DEFAULT_SIGMA),
         seed: seed.unwrap_or(0),
+        method: Default::default(),
     };
     p.validate()?;
     Ok(p)

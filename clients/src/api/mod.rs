@@ -391,6 +391,7 @@ mod tests {
             },
             inpaint: InpaintQuery {
                 output: Some(InpaintOutput::Prediction),
+                probabilities: None,
             },
             ..PngQuery::default()
         }

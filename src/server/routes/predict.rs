@@ -99,20 +99,42 @@ pub async fn inpaint(
     let s = st.clone();
     st.run("inpaint", async move {
         let (req, is_bare) = parse_body(&body, &q)?;
+        let output = out_q.output.unwrap_or_default();
+        let wants_probabilities = if is_bare {
+            output == InpaintOutput::Probabilities
+        } else {
+            out_q.probabilities.unwrap_or(false)
+        };
+        if wants_probabilities && !inference::has_class_probabilities(&s.engine) {
+            return Err(ApiError::Validation(format!(
+                "class probabilities need a model that outputs them; the served model `{}` \
+                 paints RGB",
+                s.model.id
+            )));
+        }
         let loaded = req.prepare(&s.limits, is_bare.then_some(&body.bytes[..]), &req.mask())?;
         let out = inference::inpaint(&s.engine, &loaded.prepared).await?;
         let decoded = &loaded.map.decoded;
-        let labels = inference::label_image(
-            &s.engine,
-            decoded.modality,
-            decoded.palette.as_ref(),
-            &out.composite,
-        )?;
+        // A bare answer that is not the label image does not pay for labelling.
+        let labels = if is_bare && output != InpaintOutput::Labels {
+            None
+        } else {
+            inference::label_image(
+                &s.engine,
+                decoded.modality,
+                decoded.palette.as_ref(),
+                &out.composite,
+            )?
+        };
         if is_bare {
-            let img = match out_q.output.unwrap_or_default() {
+            let img = match output {
                 InpaintOutput::Composite => &out.composite,
                 InpaintOutput::Prediction => &out.prediction,
                 InpaintOutput::Labels => labels.as_ref().unwrap_or(&out.composite),
+                InpaintOutput::Probabilities => out
+                    .probabilities
+                    .as_ref()
+                    .ok_or_else(|| ApiError::Internal("probabilities went missing".into()))?,
             };
             return Ok(Answer::new(
                 png_response(encode::encode_png_rgb(img)?),
@@ -133,6 +155,10 @@ pub async fn inpaint(
             height: out.composite.height() as usize,
             composite_png: base64_png(&out.composite)?,
             prediction_png: base64_png(&out.prediction)?,
+            probabilities_png: match (&out.probabilities, wants_probabilities) {
+                (Some(p), true) => Some(base64_png(p)?),
+                _ => None,
+            },
             labels_png: labels.as_ref().map(base64_png).transpose()?,
             palette: decoded
                 .palette
@@ -147,7 +173,8 @@ pub async fn inpaint(
     .await
 }
 
-/// Per-pixel uncertainty: variance of n predictions on noise-perturbed inputs.
+/// Per-pixel uncertainty: variance of n predictions on noise-perturbed inputs (the default), or
+/// from one forward the entropy or 1 - max of the class probabilities (`method`).
 #[utoipa::path(post, path = "/v1/uncertainty", tag = "predict",
     params(MapQuery, UncertaintyQuery),
     request_body(content(
@@ -175,11 +202,13 @@ pub async fn uncertainty(
         let (req, is_bare) = parse_body(&body, &q)?;
         // The query's settings are checked either way; a bare image is read with them.
         let from_query = uncertainty_params(uq.n, uq.sigma, uq.seed)?;
-        let params = if is_bare {
+        let mut params = if is_bare {
             from_query
         } else {
             req.uncertainty()?
         };
+        params.method = uq.method.unwrap_or_default();
+        inference::check_method(&s.engine, params.method)?;
         let loaded = req.prepare(&s.limits, is_bare.then_some(&body.bytes[..]), &req.mask())?;
         let u = inference::uncertainty(&s.engine, &loaded.prepared, &params).await?;
         let (w, h) = (
@@ -201,6 +230,7 @@ pub async fn uncertainty(
             model: s.model.id.clone(),
             width: w,
             height: h,
+            method: params.method,
             n: params.samples,
             sigma: params.sigma,
             seed: params.seed,

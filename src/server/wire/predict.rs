@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
 use super::map::{GridAnswer, MaskReport, TimingsMs};
+use crate::inference::UncertaintyMethod;
 use crate::mapio::Modality;
 
 /// A bare map image (PNG or PGM bytes) as a body, the curl path; also a bare-image answer.
@@ -57,6 +58,9 @@ pub enum InpaintOutput {
     Prediction,
     /// The composite snapped to the palette (the composite for `rgb`).
     Labels,
+    /// Class-probability models only (422 otherwise): every pixel's probabilities of
+    /// occupied, free and outside as its red, green and blue channel, round(255 p).
+    Probabilities,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, IntoParams)]
@@ -65,13 +69,16 @@ pub struct InpaintQuery {
     /// What a bare-image answer contains (default composite).
     #[param(inline)]
     pub output: Option<InpaintOutput>,
+    /// JSON answers: also send `probabilities_png` (class-probability models only; 422
+    /// otherwise).
+    pub probabilities: Option<bool>,
 }
 
 /// What a bare-image `/v1/uncertainty` answers with.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum UncertaintyOutput {
-    /// The variance, min-max scaled.
+    /// The uncertainty, min-max scaled.
     #[default]
     Heatmap,
     /// The mean prediction with known pixels pasted back.
@@ -84,10 +91,15 @@ pub struct UncertaintyQuery {
     /// What a bare-image answer contains (default heatmap).
     #[param(inline)]
     pub output: Option<UncertaintyOutput>,
-    /// Samples (default 8).
+    /// How uncertainty is computed (JSON bodies too; default `noise_variance`, the paper's).
+    /// `entropy` and `one_minus_max` take one forward and need a model that outputs class
+    /// probabilities (`mapmae_output: class_logits` in its config.json); 422 otherwise.
+    #[param(inline)]
+    pub method: Option<UncertaintyMethod>,
+    /// Samples of `noise_variance` (default 8).
     #[param(minimum = 2, maximum = 32)]
     pub n: Option<usize>,
-    /// Noise, unit pixel range (default 0.05).
+    /// Noise of `noise_variance`, unit pixel range (default 0.05).
     #[param(exclusive_minimum = 0.0, maximum = 0.5)]
     pub sigma: Option<f64>,
     #[param(minimum = 0, maximum = 18446744073709551615u64)]
@@ -102,8 +114,14 @@ pub struct InpaintResponse {
     pub height: usize,
     /// The prediction with every known pixel pasted back, PNG base64.
     pub composite_png: String,
-    /// The model's raw output for every pixel, PNG base64.
+    /// The model's raw output for every pixel, PNG base64; for class-probability models the
+    /// colour of each pixel's most likely class.
     pub prediction_png: String,
+    /// With `probabilities=true` (class-probability models): every pixel's probabilities of
+    /// occupied, free and outside as its red, green and blue channel, round(255 p), PNG
+    /// base64. At observed pixels they are the model's own reconstruction.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub probabilities_png: Option<String>,
     /// Labelled modalities: the composite snapped to the palette, PNG base64.
     pub labels_png: Option<String>,
     /// The palette labels refer to, `#rrggbb`.
@@ -119,10 +137,15 @@ pub struct UncertaintyResponse {
     pub model: String,
     pub width: usize,
     pub height: usize,
+    /// How the values were computed; `n` and `sigma` apply to `noise_variance` only.
+    pub method: UncertaintyMethod,
     pub n: usize,
     pub sigma: f32,
     pub seed: u64,
-    /// Per-pixel variance summed over channels (unit range), little-endian f32, row-major, base64.
+    /// Per-pixel uncertainty, little-endian f32, row-major, base64: for `noise_variance` the
+    /// variance summed over channels (unit range), for `entropy` the class entropy over ln 3
+    /// (0 to 1), for `one_minus_max` 1 - the largest class probability (0 to 2/3). 0 at observed
+    /// pixels.
     pub variance_f32: String,
     /// The same values as a JSON array, when `variance_as_array` was set.
     pub variance: Option<Vec<f32>>,
@@ -130,7 +153,8 @@ pub struct UncertaintyResponse {
     pub heatmap_png: String,
     pub variance_max: f32,
     pub variance_mean: f32,
-    /// Mean of the n predictions with known pixels pasted back, PNG base64.
+    /// Mean of the n predictions with known pixels pasted back, PNG base64 (one-forward
+    /// methods: the prediction).
     pub mean_png: String,
     pub mask: MaskReport,
     pub timings_ms: TimingsMs,
