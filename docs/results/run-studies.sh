@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Runs the three paper studies against a running server and writes everything docs/results.md
-# quotes into docs/results/<model>/. Usage (from the repository root):
+# The earlier protocols of the three studies (docs/results.md keeps them as a secondary result:
+# fixed 32-move navigation steps, ground robots deployed together, KMeans-U2 on the 0.9 variance
+# quantile, R2V doors closed); the paper's protocols are run-paper.sh. Writes into
+# docs/results/<model>/. Usage (from the repository root):
 #
 #   cargo run --release --bin mapmae-server &            # the default model, port 8080
 #   bash docs/results/run-studies.sh                     # results in docs/results/mapmae-small/
@@ -21,15 +23,18 @@ bin=target/release
 $bin/mapmae-fov --server "$SERVER" --out "$OUT/fov" --quiet > /dev/null
 # 2. Navigation: 20 start-goal pairs on the 5 largest connected validation maps, then on the 5
 #    largest of 20 generated floor plans.
-$bin/mapmae-navigate --server "$SERVER" --out "$OUT/navigate" --quiet > /dev/null
-$bin/mapmae-navigate --server "$SERVER" --procgen 20 --out "$OUT/navigate-procgen" --quiet > /dev/null
+old_nav="--horizon all --max-step 32 --r2v-doors closed"
+$bin/mapmae-navigate --server "$SERVER" $old_nav --out "$OUT/navigate" --quiet > /dev/null
+$bin/mapmae-navigate --server "$SERVER" $old_nav --procgen 20 --out "$OUT/navigate-procgen" \
+  --quiet > /dev/null
 # 3. Exploration (skipped for the baseline, whose KMeans-U2 variance means nothing): 17 of the
 #    34 connected validation maps x 3 runs, then 16 generated floor plans x 2 runs, 4 algorithms,
 #    60-step cap.
 if [ "$MODEL" != nearest ]; then
-  $bin/mapmae-explore --server "$SERVER" --maps-limit 17 --runs 3 --max-steps 60 \
+  old_explore="--motion ground --u2-rules quantile --r2v-doors closed"
+  $bin/mapmae-explore --server "$SERVER" $old_explore --maps-limit 17 --runs 3 --max-steps 60 \
     --out "$OUT/explore" --quiet > /dev/null
-  $bin/mapmae-explore --server "$SERVER" --procgen 16 --runs 2 --max-steps 60 \
+  $bin/mapmae-explore --server "$SERVER" $old_explore --procgen 16 --runs 2 --max-steps 60 \
     --out "$OUT/explore-procgen" --quiet > /dev/null
 fi
 for f in "$OUT"/*/*.md; do echo "== $f"; cat "$f"; done

@@ -7,7 +7,7 @@ use mapmae::planning::{ExploreAlgorithm, Motion};
 use super::{ExploreConfig, ExploreRow, Strategy};
 use crate::scoring::summarize;
 use crate::studies::common::{
-    derive_seed, floats_from_field, format_p, markdown_table, mean_std, paired,
+    derive_seed, floats_from_field, format_p, markdown_table, mean_std, paired, source_of,
 };
 use crate::studies::plot::{histogram_panels, line_chart, save_png, HistPanel, Series, SERIES};
 use crate::studies::StudyError;
@@ -214,10 +214,32 @@ pub(super) fn write_figures(
     cfg: &ExploreConfig,
 ) -> Result<Vec<PathBuf>, StudyError> {
     let mut figures = Vec::new();
-    for (file, what, inside) in [
-        ("explore_hist.png", "ALL PIXELS", false),
-        ("explore_hist_inside.png", "BUILDING ONLY", true),
-    ] {
+    // Pooled, then per kind of map when there are several (`explore_hist_r2v.png`, ...).
+    let mut sources: Vec<&str> = rows.iter().map(|r| source_of(&r.map_id)).collect();
+    sources.sort_unstable();
+    sources.dedup();
+    let mut groups: Vec<(String, String, Vec<&ExploreRow>)> =
+        vec![(String::new(), String::new(), rows.iter().collect())];
+    if sources.len() > 1 {
+        for src in sources {
+            let subset = rows
+                .iter()
+                .filter(|r| source_of(&r.map_id) == src)
+                .collect();
+            groups.push((
+                format!("_{src}"),
+                format!(", {}", src.to_uppercase()),
+                subset,
+            ));
+        }
+    }
+    for ((file, what, inside), (suffix, title, rows)) in [
+        ("explore_hist", "ALL PIXELS", false),
+        ("explore_hist_inside", "BUILDING ONLY", true),
+    ]
+    .iter()
+    .flat_map(|f| groups.iter().map(move |g| (f, g)))
+    {
         let panels: Vec<HistPanel> = cfg
             .strategies()
             .iter()
@@ -228,7 +250,7 @@ pub(super) fn write_figures(
                     .iter()
                     .filter(|r| r.algorithm == a.name())
                     .filter_map(|r| {
-                        if inside {
+                        if *inside {
                             r.coverage_at_target_inside
                         } else {
                             r.coverage_at_target
@@ -238,11 +260,11 @@ pub(super) fn write_figures(
                 colour: SERIES[i % SERIES.len()],
             })
             .collect();
-        let path = cfg.out_dir.join(file);
+        let path = cfg.out_dir.join(format!("{file}{suffix}.png"));
         save_png(
             &histogram_panels(
                 &format!(
-                    "COVERAGE AT {:.0}% ACCURACY ({what})",
+                    "COVERAGE AT {:.0}% ACCURACY ({what}{title})",
                     cfg.sim.target * 100.0
                 ),
                 match cfg.sim.motion {
