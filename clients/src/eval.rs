@@ -12,12 +12,24 @@
 //!   masked mIoU of the confusion matrix summed over all maps ("pooled");
 //! - MSE, PSNR and SSIM of the composite RGB image (known pixels pasted into the predictor's
 //!   raw output) against the true map over the whole image, on the 0..255 scale (formulas in
-//!   [`crate::scoring`]), averaged over maps.
+//!   [`crate::scoring`]), averaged over maps;
+//! - for models that output class probabilities, over the hidden pixels: the expected
+//!   calibration error and reliability counts of the top class, and the AUROC against pixel
+//!   error of the entropy and of one minus the top probability
+//!   ([`crate::scoring::calibration`]);
+//! - for any model, with [`EvalOptions::noise_maps`], the AUROC of the paper's noise variance
+//!   on the first maps (it takes `samples` extra forwards per map).
 
 use image::RgbImage;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 use serde::Serialize;
+
+use crate::scoring::calibration::{auroc, Reliability};
+use mapmae::grid::Class;
+use mapmae::inference::UncertaintyMethod;
+use mapmae::model::config::OutputKind;
 
 use crate::labels_fit::{FitError, FitSample};
 use crate::scoring::{self, LabelScores, ScoringError};
@@ -142,6 +154,8 @@ pub fn score_prediction(
 /// One table row: a predictor under one scheme, averaged over the maps.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SchemeRow {
+    /// The kind of map scored (set by the caller; empty for one pool).
+    pub source: String,
     pub predictor: String,
     pub scheme: String,
     pub maps: usize,
@@ -158,6 +172,123 @@ pub struct SchemeRow {
     pub mse: f64,
     pub psnr: f64,
     pub ssim: f64,
+    /// Class-probability models: expected calibration error of the hidden pixels' top class.
+    pub ece: Option<f64>,
+    /// AUROC against hidden-pixel error of the entropy, 1 - max probability, and (on the first
+    /// [`EvalOptions::noise_maps`] maps) the noise variance; `None` where not computed.
+    pub auroc_entropy: Option<f64>,
+    pub auroc_one_minus_max: Option<f64>,
+    pub auroc_noise_variance: Option<f64>,
+    /// The counts behind `ece`, for the reliability diagram.
+    #[serde(skip)]
+    pub reliability: Option<Reliability>,
+}
+
+/// What the evaluation computes besides the label and image scores.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvalOptions {
+    /// Maps (the first of each scheme) that also get the noise-variance uncertainty; 0: none.
+    pub noise_maps: usize,
+    /// Forwards and noise of the noise variance (the server's defaults).
+    pub noise_samples: usize,
+    pub noise_sigma: f32,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        EvalOptions {
+            noise_maps: 0,
+            noise_samples: mapmae::inference::DEFAULT_SAMPLES,
+            noise_sigma: mapmae::inference::DEFAULT_SIGMA,
+        }
+    }
+}
+
+/// Hidden-pixel uncertainty scores and errors of one scheme.
+#[derive(Debug, Default)]
+struct Uncertainties {
+    reliability: Reliability,
+    entropy: Vec<f32>,
+    one_minus_max: Vec<f32>,
+    wrong: Vec<bool>,
+    noise: Vec<f32>,
+    noise_wrong: Vec<bool>,
+    maps_with_noise: usize,
+}
+
+impl Uncertainties {
+    /// Adds the hidden pixels of one probability prediction.
+    fn add_probabilities(&mut self, truth: &ClassMap, pred: &[f32], known: &[bool]) {
+        let hw = truth.data.len();
+        const SLOT_CLASS: [Class; 3] = [Class::Occupied, Class::Free, Class::Outside];
+        for i in (0..hw).filter(|&i| !known[i]) {
+            let p = [pred[i], pred[hw + i], pred[2 * hw + i]];
+            let top = (0..3).fold(0, |b, k| if p[k] > p[b] { k } else { b });
+            let wrong = SLOT_CLASS[top] != truth.data[i];
+            self.reliability.add(p[top], !wrong);
+            self.entropy.push(
+                UncertaintyMethod::Entropy
+                    .of_probabilities(p)
+                    .unwrap_or(0.0),
+            );
+            self.one_minus_max.push(
+                UncertaintyMethod::OneMinusMax
+                    .of_probabilities(p)
+                    .unwrap_or(0.0),
+            );
+            self.wrong.push(wrong);
+        }
+    }
+
+    /// AUROC, or `None` when a group is empty (a map with no errors, say).
+    fn auroc(scores: &[f32], wrong: &[bool]) -> Option<f64> {
+        auroc(scores, wrong).ok()
+    }
+}
+
+/// The noise-variance uncertainty of one masked input (the server's method: Gaussian noise on
+/// the known pixels, variance of the outputs summed over channels) at its hidden pixels.
+fn noise_variance(
+    predictor: &dyn MapPredictor,
+    input: &PredictInput,
+    opts: &EvalOptions,
+    seed: u64,
+) -> Result<Vec<f32>, EvalError> {
+    let hw = input.known.len();
+    let normal = Normal::new(0.0f32, opts.noise_sigma)
+        .map_err(|e| EvalError::Invalid(format!("noise sigma: {e}")))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let samples: Vec<PredictInput> = (0..opts.noise_samples.max(2))
+        .map(|_| {
+            let mut s = input.clone();
+            for c in 0..3 {
+                for i in 0..hw {
+                    if s.known[i] {
+                        let v = s.pixels[c * hw + i] + normal.sample(&mut rng);
+                        s.pixels[c * hw + i] = v.clamp(0.0, 1.0);
+                    }
+                }
+            }
+            s
+        })
+        .collect();
+    let outs = predictor.predict(&samples)?;
+    let n = outs.len() as f32;
+    let mut var = vec![0f32; hw];
+    for c in 0..3 {
+        for i in 0..hw {
+            let mean = outs.iter().map(|o| o[c * hw + i]).sum::<f32>() / n;
+            var[i] += outs
+                .iter()
+                .map(|o| (o[c * hw + i] - mean).powi(2))
+                .sum::<f32>()
+                / n;
+        }
+    }
+    Ok((0..hw)
+        .filter(|&i| !input.known[i])
+        .map(|i| var[i])
+        .collect())
 }
 
 /// The known pixels and visible patches of map `index` under `scheme`.
@@ -204,10 +335,33 @@ pub fn evaluate(
     schemes: &[MaskScheme],
     seed: u64,
     batch: usize,
+    progress: impl FnMut(&str, usize),
+) -> Result<Vec<SchemeRow>, EvalError> {
+    evaluate_with(
+        predictor,
+        maps,
+        schemes,
+        seed,
+        batch,
+        &EvalOptions::default(),
+        progress,
+    )
+}
+
+/// [`evaluate`] with the uncertainty scores of `opts`.
+pub fn evaluate_with(
+    predictor: &dyn MapPredictor,
+    maps: &[ClassMap],
+    schemes: &[MaskScheme],
+    seed: u64,
+    batch: usize,
+    opts: &EvalOptions,
     mut progress: impl FnMut(&str, usize),
 ) -> Result<Vec<SchemeRow>, EvalError> {
     let rule = predictor.labels();
+    let probabilities = predictor.output_kind() == OutputKind::ClassLogits;
     let mut scores: Vec<Vec<MapScores>> = vec![Vec::new(); schemes.len()];
+    let mut unc: Vec<Uncertainties> = (0..schemes.len()).map(|_| Default::default()).collect();
     let hidden = predict_masked(
         predictor,
         maps,
@@ -216,6 +370,26 @@ pub fn evaluate(
         batch,
         |k, map, input, pred| {
             scores[k].push(score_prediction(map, pred, &input.known, &rule)?);
+            if probabilities {
+                unc[k].add_probabilities(map, pred, &input.known);
+            }
+            let u = &mut unc[k];
+            if predictor.is_learned() && u.maps_with_noise < opts.noise_maps {
+                let var = noise_variance(predictor, input, opts, seed ^ u.maps_with_noise as u64)?;
+                let painted = unit_to_rgb(pred, map.width, map.height)?;
+                let wrong = (0..input.known.len())
+                    .filter(|&i| !input.known[i])
+                    .map(|i| {
+                        rule.classify_rgb(
+                            painted.as_raw()[3 * i..3 * i + 3]
+                                .try_into()
+                                .expect("3 channels"),
+                        ) != map.data[i]
+                    });
+                u.noise.extend(var);
+                u.noise_wrong.extend(wrong);
+                u.maps_with_noise += 1;
+            }
             progress(&schemes[k].name(), scores[k].len());
             Ok(())
         },
@@ -225,7 +399,18 @@ pub fn evaluate(
         .iter()
         .zip(&scores)
         .zip(&hidden)
-        .map(|((scheme, sc), &h)| summarise(predictor.id(), &scheme.name(), sc, h as f64 / cells))
+        .zip(&unc)
+        .map(|(((scheme, sc), &h), u)| {
+            let mut row = summarise(predictor.id(), &scheme.name(), sc, h as f64 / cells)?;
+            if probabilities {
+                row.ece = u.reliability.ece().ok();
+                row.reliability = Some(u.reliability.clone());
+                row.auroc_entropy = Uncertainties::auroc(&u.entropy, &u.wrong);
+                row.auroc_one_minus_max = Uncertainties::auroc(&u.one_minus_max, &u.wrong);
+            }
+            row.auroc_noise_variance = Uncertainties::auroc(&u.noise, &u.noise_wrong);
+            Ok(row)
+        })
         .collect()
 }
 
@@ -350,6 +535,7 @@ fn summarise(
         (p.miou, p.iou.map(|v| v.unwrap_or(f64::NAN)))
     };
     Ok(SchemeRow {
+        source: String::new(),
         predictor: predictor.to_string(),
         scheme: scheme.to_string(),
         maps: scores.len(),
@@ -364,10 +550,16 @@ fn summarise(
         mse: mean(scores.iter().map(|s| s.mse)),
         psnr: mean(scores.iter().map(|s| s.psnr).filter(|p| p.is_finite())),
         ssim: mean(scores.iter().map(|s| s.ssim)),
+        ece: None,
+        auroc_entropy: None,
+        auroc_one_minus_max: None,
+        auroc_noise_variance: None,
+        reliability: None,
     })
 }
 
-const COLUMNS: [&str; 15] = [
+const COLUMNS: [&str; 20] = [
+    "source",
     "predictor",
     "scheme",
     "maps",
@@ -383,10 +575,19 @@ const COLUMNS: [&str; 15] = [
     "mse",
     "psnr",
     "ssim",
+    "ece",
+    "auroc_entropy",
+    "auroc_one_minus_max",
+    "auroc_noise_variance",
 ];
 
-fn cells(r: &SchemeRow) -> [String; 15] {
+fn optional(v: Option<f64>) -> String {
+    v.map(|v| format!("{v:.4}")).unwrap_or_else(|| "-".into())
+}
+
+fn cells(r: &SchemeRow) -> [String; 20] {
     [
+        r.source.clone(),
         r.predictor.clone(),
         r.scheme.clone(),
         r.maps.to_string(),
@@ -402,6 +603,10 @@ fn cells(r: &SchemeRow) -> [String; 15] {
         format!("{:.1}", r.mse),
         format!("{:.2}", r.psnr),
         format!("{:.4}", r.ssim),
+        optional(r.ece),
+        optional(r.auroc_entropy),
+        optional(r.auroc_one_minus_max),
+        optional(r.auroc_noise_variance),
     ]
 }
 
@@ -422,6 +627,42 @@ pub fn markdown_table(rows: &[SchemeRow]) -> String {
     out.push_str(&format!("|{}\n", "---|".repeat(COLUMNS.len())));
     for r in sorted {
         out.push_str(&format!("| {} |\n", cells(r).join(" | ")));
+    }
+    out
+}
+
+/// The headline numbers per source and scheme, predictors side by side: masked mIoU,
+/// masked pixel accuracy, occupied IoU of the hidden pixels (pooled), and ECE where known.
+pub fn source_table(rows: &[SchemeRow]) -> String {
+    let mut out = String::from(
+        "| source | scheme | predictor | maps | mIoU masked | acc masked | occupied IoU masked | ECE |\n\
+         |---|---|---|---|---|---|---|---|\n",
+    );
+    let mut keys: Vec<(&str, &str)> = Vec::new();
+    for r in rows {
+        if !keys.contains(&(r.source.as_str(), r.scheme.as_str())) {
+            keys.push((r.source.as_str(), r.scheme.as_str()));
+        }
+    }
+    for (source, scheme) in keys {
+        for r in rows
+            .iter()
+            .filter(|r| r.source == source && r.scheme == scheme)
+        {
+            out.push_str(&format!(
+                "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {} |\n",
+                r.source,
+                r.scheme,
+                r.predictor,
+                r.maps,
+                r.miou_masked,
+                r.acc_masked,
+                r.iou_masked_pooled[1],
+                r.ece
+                    .map(|e| format!("{e:.3}"))
+                    .unwrap_or_else(|| "-".into())
+            ));
+        }
     }
     out
 }
@@ -513,6 +754,61 @@ mod tests {
         assert!(r.mse > 0.0 && r.ssim < 1.0);
     }
 
+    /// Says the same class probabilities everywhere: occupied 0.2, free 0.7, outside 0.1.
+    struct Constant;
+    impl MapPredictor for Constant {
+        fn id(&self) -> &str {
+            "constant"
+        }
+        fn image_size(&self) -> usize {
+            32
+        }
+        fn patch_size(&self) -> usize {
+            8
+        }
+        fn is_learned(&self) -> bool {
+            true
+        }
+        fn output_kind(&self) -> OutputKind {
+            OutputKind::ClassLogits
+        }
+        fn predict(&self, batch: &[PredictInput]) -> Result<Vec<Vec<f32>>, PredictError> {
+            let hw = 32 * 32;
+            let mut v = vec![0.2f32; hw];
+            v.extend(vec![0.7f32; hw]);
+            v.extend(vec![0.1f32; hw]);
+            Ok(batch.iter().map(|_| v.clone()).collect())
+        }
+    }
+
+    /// Free is said everywhere with confidence 0.7; on the hidden ring of the halves map half
+    /// the pixels are free, so accuracy 0.5 and ECE |0.5 - 0.7| = 0.2. A constant uncertainty
+    /// ranks nothing: AUROC 0.5, and the noise variance (inputs ignored) is 0 everywhere.
+    #[test]
+    fn calibration_and_uncertainty_ranking_by_hand() {
+        let maps = vec![halves(), halves()];
+        let schemes = [MaskScheme::FovRings { rings: 1 }];
+        let opts = EvalOptions {
+            noise_maps: 1,
+            ..EvalOptions::default()
+        };
+        let rows = evaluate_with(&Constant, &maps, &schemes, 0, 2, &opts, |_, _| {}).unwrap();
+        let r = &rows[0];
+        assert!((r.acc_masked - 0.5).abs() < 1e-12);
+        assert!((r.ece.unwrap() - 0.2).abs() < 1e-6, "{:?}", r.ece);
+        assert_eq!(r.auroc_entropy, Some(0.5));
+        assert_eq!(r.auroc_one_minus_max, Some(0.5));
+        assert_eq!(r.auroc_noise_variance, Some(0.5));
+        assert_eq!(r.reliability.as_ref().unwrap().total(), 2 * 768);
+        // A baseline gets none of them.
+        let free = Baseline::new(BaselineKind::UnknownAsFree, 32, 8);
+        let r = &evaluate_with(&free, &maps, &schemes, 0, 2, &opts, |_, _| {}).unwrap()[0];
+        assert_eq!(
+            (r.ece, r.auroc_entropy, r.auroc_noise_variance),
+            (None, None, None)
+        );
+    }
+
     /// The label fit optimises exactly the evaluation's headline number: its objective under
     /// nearest-colour labelling equals the mean over schemes of `miou_masked`.
     #[test]
@@ -565,15 +861,18 @@ mod tests {
         )
         .unwrap();
         let md = markdown_table(&rows);
-        assert!(md.starts_with("| predictor | scheme |"));
-        assert!(md.contains("| oracle | fov_rings_1 | 1 |"));
+        assert!(md.starts_with("| source | predictor | scheme |"));
+        assert!(md.contains("|  | oracle | fov_rings_1 | 1 |"));
         let text = csv(&rows);
         assert_eq!(text.lines().count(), 2);
         assert!(text
             .lines()
             .nth(1)
             .unwrap()
-            .starts_with("oracle,fov_rings_1,1,"));
+            .starts_with(",oracle,fov_rings_1,1,"));
+        let mut named = rows.clone();
+        named[0].source = "r2v".into();
+        assert!(source_table(&named).contains("| r2v | fov_rings_1 | oracle | 1 | 1.000 |"));
         let wrong = vec![ClassMap::filled(16, 16, Class::Free)];
         assert!(evaluate(
             &Oracle(halves()),

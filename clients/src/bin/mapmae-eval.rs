@@ -1,5 +1,8 @@
-//! Scores predictors — a model directory, `nearest`, `unknown-as-free` — on the validation
-//! split, per masking scheme, and prints one Markdown table (also written as CSV).
+//! Scores predictors — a model directory, `nearest`, `unknown-as-free` — per kind of map and
+//! per masking scheme, and prints the tables (also written as CSV). Kinds of map: the held-out
+//! buildings of R2V and of the SLAM maps (also each SLAM map alone), freshly generated plans
+//! (seeds training never draws), and KTH and IPA whole, which the shipped model never trains
+//! on. Pooling them would let the biggest source decide every number.
 //!
 //! `--fit-labels` instead fits a model's colour-to-class rule (`mapmae::labels`) on maps of
 //! the *training* split and writes it into the model directory as `labels.json`, which the
@@ -12,13 +15,15 @@ use anyhow::{bail, Context, Result};
 use candle_core::Device;
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
-use mapmae::grid::{MAP_SIZE, PATCH};
+use mapmae::grid::{ClassMap, MAP_SIZE, PATCH};
 use mapmae::labels::{self, LabelFile, LabelRule};
 use mapmae::model::Mae;
 use mapmae::predictor::{Baseline, BaselineKind, MaePredictor, MapPredictor};
 use mapmae_clients::dataset::{Dataset, LicenceFilter, LoadOptions, Source, Split};
-use mapmae_clients::eval::{self, default_schemes};
+use mapmae_clients::eval::{self, default_schemes, EvalOptions};
 use mapmae_clients::labels_fit;
+use mapmae_clients::procgen::{self, GeneratorParams};
+use mapmae_clients::scoring::calibration::Reliability;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -31,11 +36,31 @@ struct Args {
     predictors: Vec<String>,
     #[arg(long, default_value = "../shared/data")]
     data_root: PathBuf,
-    #[arg(long, value_delimiter = ',', default_value = "r2v,kth,slam")]
+    /// Kinds of map, each scored on its own: r2v and slam (validation buildings), generated
+    /// (fresh plans), kth and ipa (every map: evaluation-only sources).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "r2v,slam,generated,kth,ipa"
+    )]
     sources: Vec<String>,
-    /// `permissive` (the default model's licence world) or `any` (adds IPA and GPL maps).
+    /// `permissive` (the default model's licence world) or `any` (adds GPL SLAM maps); KTH and
+    /// IPA are read whatever this says, for evaluation only.
     #[arg(long, default_value = "permissive")]
     licences: String,
+    /// Also score every SLAM validation map on its own.
+    #[arg(long)]
+    per_slam_map: bool,
+    /// Generated plans scored (seeds from a range training never draws from).
+    #[arg(long, default_value_t = 64)]
+    generated_maps: usize,
+    /// Maps per source and scheme that also get the noise-variance uncertainty (8 forwards
+    /// each), for its AUROC; 0 skips it.
+    #[arg(long, default_value_t = 8)]
+    noise_maps: usize,
+    /// Write a reliability diagram per (predictor, source) here, for class-probability models.
+    #[arg(long)]
+    reliability_dir: Option<PathBuf>,
     /// Seed of the random and footprint masks.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -67,8 +92,71 @@ fn source_of(name: &str) -> Result<Source> {
         "kth" => Source::Kth,
         "slam" => Source::Slam,
         "ipa" => Source::Ipa,
-        other => bail!("unknown source `{other}` (r2v, kth, slam, ipa)"),
+        "generated" => Source::Generated,
+        other => bail!("unknown source `{other}` (r2v, kth, slam, ipa, generated)"),
     })
+}
+
+/// First seed of the generated evaluation plans: training draws its generator seeds from the
+/// whole u64 range at random, so a fixed block is as good as unseen (a clash has odds of
+/// about 1 in 2^40 over a long run).
+const GENERATED_SEED_BASE: u64 = 0xE7A1_0000_0000_0000;
+
+/// The maps of each kind, named.
+fn groups(args: &Args, licences: LicenceFilter) -> Result<Vec<(String, Vec<ClassMap>)>> {
+    let mut out = Vec::new();
+    for name in &args.sources {
+        let source = source_of(name.trim())?;
+        if source == Source::Generated {
+            let params = GeneratorParams::default();
+            let maps = (0..args.generated_maps as u64)
+                .map(|i| procgen::generate(&params, GENERATED_SEED_BASE + i))
+                .collect::<std::result::Result<Vec<_>, _>>()
+                .context("generating evaluation plans")?;
+            out.push(("generated".to_string(), maps));
+            continue;
+        }
+        let evaluation_only = matches!(source, Source::Kth | Source::Ipa);
+        let opts = LoadOptions {
+            sources: vec![source],
+            licences: if evaluation_only {
+                LicenceFilter::Any
+            } else {
+                licences
+            },
+            limit: args.limit,
+            split: if evaluation_only {
+                None
+            } else {
+                Some(Split::Validation)
+            },
+            ..LoadOptions::validation()
+        };
+        let samples = Dataset::load(&args.data_root, &opts)
+            .with_context(|| format!("loading {name} maps from {}", args.data_root.display()))?;
+        if let Some(s) = samples
+            .iter()
+            .find(|s| !evaluation_only && s.split() != Split::Validation)
+        {
+            bail!("loader returned training map {}", s.id);
+        }
+        if source == Source::Slam && args.per_slam_map {
+            let mut by_map: BTreeMap<String, Vec<ClassMap>> = BTreeMap::new();
+            for s in &samples {
+                by_map
+                    .entry(format!("slam/{}", s.building))
+                    .or_default()
+                    .push(s.map.clone());
+            }
+            out.extend(by_map);
+        }
+        out.push((
+            source.name().to_string(),
+            samples.into_iter().map(|s| s.map).collect(),
+        ));
+    }
+    out.retain(|(_, m)| !m.is_empty());
+    Ok(out)
 }
 
 fn predictor(spec: &str, device: &Device) -> Result<Box<dyn MapPredictor>> {
@@ -114,57 +202,86 @@ fn main() -> Result<()> {
     if args.fit_labels {
         return fit_labels(&args, sources, licences, &device);
     }
-    let opts = LoadOptions {
-        sources,
-        licences,
-        limit: args.limit,
-        ..LoadOptions::validation()
-    };
-    let samples = Dataset::load(&args.data_root, &opts)
-        .with_context(|| format!("loading validation maps from {}", args.data_root.display()))?;
-    let mut per_source: BTreeMap<&str, usize> = BTreeMap::new();
-    for s in &samples {
-        if s.split() != Split::Validation {
-            bail!("loader returned training map {}", s.id);
-        }
-        *per_source.entry(s.source.name()).or_default() += 1;
-    }
-    eprintln!("validation maps: {} {:?}", samples.len(), per_source);
-    let maps: Vec<_> = samples.into_iter().map(|s| s.map).collect();
+    drop(sources);
+    let groups = groups(&args, licences)?;
+    eprintln!(
+        "maps per source: {:?}",
+        groups
+            .iter()
+            .map(|(n, m)| format!("{n} {}", m.len()))
+            .collect::<Vec<_>>()
+    );
     let schemes = default_schemes();
+    let opts = EvalOptions {
+        noise_maps: args.noise_maps,
+        ..EvalOptions::default()
+    };
     let mut rows = Vec::new();
     for spec in &args.predictors {
         let p = predictor(spec, &device)?;
-        let bar = ProgressBar::new((maps.len() * schemes.len()) as u64);
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{prefix:>16} {bar:40} {pos}/{len} [{elapsed_precise}] {msg}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        bar.set_prefix(p.id().to_string());
-        let mut done_before = 0u64;
-        let mut current = String::new();
-        let r = eval::evaluate(
-            p.as_ref(),
-            &maps,
-            &schemes,
-            args.seed,
-            args.batch,
-            |scheme, n| {
-                if scheme != current {
-                    if !current.is_empty() {
-                        done_before += maps.len() as u64;
+        for (name, maps) in &groups {
+            let bar = ProgressBar::new((maps.len() * schemes.len()) as u64);
+            bar.set_style(
+                ProgressStyle::with_template(
+                    "{prefix:>28} {bar:40} {pos}/{len} [{elapsed_precise}] {msg}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            );
+            bar.set_prefix(format!("{} on {name}", p.id()));
+            let mut done_before = 0u64;
+            let mut current = String::new();
+            let mut r = eval::evaluate_with(
+                p.as_ref(),
+                maps,
+                &schemes,
+                args.seed,
+                args.batch,
+                &opts,
+                |scheme, n| {
+                    if scheme != current {
+                        if !current.is_empty() {
+                            done_before += maps.len() as u64;
+                        }
+                        current = scheme.to_string();
+                        bar.set_message(current.clone());
                     }
-                    current = scheme.to_string();
-                    bar.set_message(current.clone());
+                    bar.set_position(done_before + n as u64);
+                },
+            )?;
+            bar.finish_and_clear();
+            for row in &mut r {
+                row.source = name.clone();
+            }
+            if let Some(dir) = &args.reliability_dir {
+                let mut all = Reliability::default();
+                for row in &r {
+                    if let Some(rel) = &row.reliability {
+                        all.merge(rel);
+                    }
                 }
-                bar.set_position(done_before + n as u64);
-            },
-        )?;
-        bar.finish_and_clear();
-        rows.extend(r);
+                if all.total() > 0 {
+                    std::fs::create_dir_all(dir)?;
+                    let path = dir.join(format!(
+                        "reliability-{}-{}.png",
+                        p.id(),
+                        name.replace('/', "_")
+                    ));
+                    all.diagram(300)
+                        .save(&path)
+                        .with_context(|| format!("writing {}", path.display()))?;
+                    eprintln!(
+                        "{} on {name}: ECE {:.4} over {} hidden pixels of all schemes; {}",
+                        p.id(),
+                        all.ece()?,
+                        all.total(),
+                        path.display()
+                    );
+                }
+            }
+            rows.extend(r);
+        }
     }
+    println!("{}", eval::source_table(&rows));
     let table = eval::markdown_table(&rows);
     println!("{table}");
     std::fs::write(&args.csv, eval::csv(&rows))

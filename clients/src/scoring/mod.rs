@@ -20,6 +20,7 @@ use thiserror::Error;
 
 use mapmae::grid::PatchGrid;
 
+pub mod calibration;
 mod labels;
 mod pixels;
 mod summary;
