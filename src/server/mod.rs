@@ -9,6 +9,7 @@ pub mod openapi;
 pub mod payload;
 pub mod routes;
 pub mod state;
+pub mod viewer;
 pub mod wire;
 
 use axum::extract::{DefaultBodyLimit, Request, State};
@@ -328,6 +329,7 @@ pub fn router(state: SharedState) -> Router {
     let app = Router::new()
         .merge(api)
         .merge(open)
+        .merge(viewer::routes())
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::document()))
         .method_not_allowed_fallback(method_not_allowed)
         .fallback(not_found)
