@@ -354,8 +354,10 @@ async fn explore_grid_coordinates_flip_centres_as_well_as_targets() {
         body("grid", grid["centres"].clone()),
     )
     .await;
-    assert_eq!(image2["centre_shift"], json!(0.0), "{image2}");
-    assert_eq!(grid2["centre_shift"], image2["centre_shift"], "{grid2}");
+    // (The grid frame's centres come back through two row flips: equal up to rounding.)
+    for v in [&image2, &grid2] {
+        assert!(v["centre_shift"].as_f64().unwrap() < 1e-9, "{v}");
+    }
     assert_eq!(grid2["stabilised"], json!(true));
 }
 

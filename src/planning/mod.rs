@@ -20,7 +20,8 @@
 //!   diagonal; paths never cut corners). *Without prediction* the robot only moves through
 //!   observed cells, so it stops at the frontier of what it has observed. *With prediction* it
 //!   also moves through unobserved cells that the prediction says are free (and, with an
-//!   uncertainty penalty policy, whose uncertainty is at most the threshold); see [`navigate`].
+//!   uncertainty penalty policy, whose uncertainty is at most the threshold) within the step's
+//!   [`Horizon`] of what it has observed; see [`navigate`].
 //!   When the prediction leaves no route to the goal, that step is planned and moved as without
 //!   prediction (a fallback).
 //! - **Surprises.** If the next move would enter a cell that is blocked in the truth (a
@@ -31,6 +32,8 @@
 //!   and the Nav2 export), replanned every step from the current knowledge.
 //! - **Navigation ends** when the robot stands on the goal (success), when no path exists, or
 //!   after the run's step budget.
+//! - **Aerial robots** ([`Motion::Aerial`], exploration only) fly straight lines over obstacles
+//!   instead, never sharing a cell ([`sim::exploration`]).
 //! - **Exploration ends** when the strategy says `done`: the cluster centres have stabilised, or
 //!   no reachable unexplored cell is left (full coverage of what the team can reach); KMeans-R
 //!   first returns to the map centre ([`explore`]). A run may also stop once the prediction is
