@@ -5,7 +5,8 @@
 //! [--batches 1,8] [--write DIR]`
 //! Without `--model` it writes random weights of `--size` (default large) to a temp dir (or to
 //! `--write DIR`, to hand the same files to PyTorch). Prints the median, min and max of N runs
-//! after one warm-up.
+//! after one warm-up, and the process's resident memory after loading and at the end (to
+//! compare with the safetensors file size: the weights should be held once).
 
 use candle_core::{Device, Tensor};
 use mapmae::model::{weights, Mae, MaeConfig};
@@ -54,12 +55,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let model = Mae::load_dir(&dir, &Device::Cpu)?;
     let cfg = model.config().clone();
     let l = cfg.num_patches();
+    let file_mib = std::fs::metadata(dir.join("model.safetensors"))?.len() as f64 / MIB;
     println!(
-        "model {} ({} M params), threads {}",
+        "model {} ({} M params, {file_mib:.1} MiB safetensors), threads {}, kernels {:?}",
         dir.display(),
         cfg.parameter_count() / 1_000_000,
-        candle_core::utils::get_num_threads()
+        candle_core::utils::get_num_threads(),
+        model
+            .kernels()
+            .simd()
+            .map(|s| s.name())
+            .unwrap_or("candle ops"),
     );
+    print_memory("after load", file_mib);
     println!("| visible | batch | median ms | min ms | max ms |");
     println!("|---|---|---|---|---|");
     for &visible in &[l, l / 4] {
@@ -76,11 +84,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let sets = vec![set; b];
             model.forward(&x, &sets)?; // warm-up
             let mut times = Vec::with_capacity(runs);
+            let mut y = None;
             for _ in 0..runs {
                 let t = Instant::now();
-                let y = model.forward(&x, &sets)?;
-                y.flatten_all()?.max(0)?.to_scalar::<f32>()?;
+                // candle runs CPU ops eagerly: the logits are complete when forward returns.
+                y = Some(model.forward(&x, &sets)?);
                 times.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+            if let Some(y) = y {
+                let top = y.flatten_all()?.abs()?.max(0)?.to_scalar::<f32>()?;
+                if !top.is_finite() {
+                    return Err(format!("non-finite logits at {visible} visible, batch {b}").into());
+                }
             }
             times.sort_by(f64::total_cmp);
             println!(
@@ -91,8 +106,33 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
     }
+    print_memory("at the end", file_mib);
     if arg(&args, "--model").is_none() && arg(&args, "--write").is_none() {
         let _ = std::fs::remove_dir_all(&dir);
     }
     Ok(())
+}
+
+const MIB: f64 = 1024.0 * 1024.0;
+
+/// Resident (VmRSS) and peak resident (VmHWM) memory from /proc, against the weights file.
+fn print_memory(when: &str, file_mib: f64) {
+    let Ok(status) = std::fs::read_to_string("/proc/self/status") else {
+        return;
+    };
+    let field = |name: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|kb| kb.parse::<f64>().ok())
+            .map(|kb| kb / 1024.0)
+    };
+    if let (Some(rss), Some(hwm)) = (field("VmRSS:"), field("VmHWM:")) {
+        println!(
+            "memory {when}: RSS {rss:.1} MiB ({:.2}x the safetensors), peak {hwm:.1} MiB ({:.2}x)",
+            rss / file_mib,
+            hwm / file_mib
+        );
+    }
 }

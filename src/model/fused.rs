@@ -10,7 +10,7 @@
 //! for the split.
 
 use super::error::{ModelError, Result};
-use super::kernels::{attention, matmul_nt};
+use super::kernels::{attention, matmul_nt, matmul_nt_acc};
 use super::layers::{Block, LayerNorm, Linear, Span};
 use super::simd::Simd;
 use candle_core::{CpuStorage, Storage, StorageRef, Tensor};
@@ -123,8 +123,7 @@ impl Cpu {
         let (w, b) = (w.slice(), b.slice());
         let (out, k) = (b.len(), w.len() / b.len().max(1));
         let n = x.len() / k.max(1);
-        let mut dst = vec![0f32; n * out];
-        matmul_nt(&mut dst, x, w, (n, k, out), false, self.threads);
+        let mut dst = matmul_nt(x, w, (n, k, out), self.threads);
         self.bias_pass(&mut dst, b, gelu);
         Ok(dst)
     }
@@ -136,7 +135,7 @@ impl Cpu {
         let (out, k) = (b.len(), w.len() / b.len().max(1));
         let n = x.len() / k.max(1);
         self.bias_pass(acc, b, false);
-        matmul_nt(acc, x, w, (n, k, out), true, self.threads);
+        matmul_nt_acc(acc, x, w, (n, k, out), self.threads);
         Ok(())
     }
 
@@ -158,5 +157,118 @@ impl Cpu {
         let m = self.linear(&blk.fc1, &h, true)?;
         self.linear_residual(&blk.fc2, &m, x)?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{weights, Kernels, Mae, MaeConfig, Mode};
+    use super::*;
+    use candle_core::{DType, Device};
+    use candle_nn::VarBuilder;
+
+    fn random_model(cfg: &MaeConfig) -> Mae {
+        let tensors = weights::random_tensors(cfg, 7).unwrap();
+        let vb = VarBuilder::from_tensors(tensors, DType::F32, &Device::Cpu);
+        Mae::new(cfg.clone(), vb, Mode::Inference).unwrap()
+    }
+
+    fn max_rel_diff(a: &Tensor, b: &Tensor) -> f32 {
+        let a: Vec<f32> = a.flatten_all().unwrap().to_vec1().unwrap();
+        let b: Vec<f32> = b.flatten_all().unwrap().to_vec1().unwrap();
+        assert_eq!(a.len(), b.len());
+        let scale = b.iter().fold(1f32, |m, v| m.max(v.abs()));
+        a.iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0f32, f32::max)
+            / scale
+    }
+
+    /// The default model's shapes, and odd widths that leave remainders after every 16-lane
+    /// loop (LayerNorm over 40 and 24, head size 20 and 8, softmax over 5 and 17 keys).
+    fn configs() -> Vec<MaeConfig> {
+        vec![
+            MaeConfig::compact_map(),
+            MaeConfig {
+                hidden_size: 40,
+                num_attention_heads: 2,
+                intermediate_size: 72,
+                decoder_hidden_size: 24,
+                decoder_num_attention_heads: 3,
+                decoder_intermediate_size: 40,
+                ..MaeConfig::tiny_test()
+            },
+        ]
+    }
+
+    /// Every elementwise level this CPU has runs the whole forward to candle's result; a level
+    /// the CPU lacks is named as skipped.
+    #[test]
+    fn every_simd_level_matches_candle_ops_on_the_whole_forward() {
+        for cfg in configs() {
+            let model = random_model(&cfg);
+            let l = cfg.num_patches();
+            let x = Tensor::randn(
+                0f32,
+                1f32,
+                (3, 3, cfg.image_size, cfg.image_size),
+                &Device::Cpu,
+            )
+            .unwrap();
+            let sets = vec![
+                (0..l).collect::<Vec<_>>(),
+                (0..l).step_by(4).collect(),
+                vec![],
+            ];
+            let reference = model
+                .clone()
+                .with_kernels(Kernels::candle(Mode::Inference))
+                .forward(&x, &sets)
+                .unwrap();
+            for (name, level) in Simd::all_levels() {
+                let Some(simd) = level else {
+                    eprintln!("forward: SKIPPED level {name}: this CPU lacks it");
+                    continue;
+                };
+                let ours = model
+                    .clone()
+                    .with_kernels(Kernels::cpu_at(simd))
+                    .forward(&x, &sets)
+                    .unwrap();
+                let d = max_rel_diff(&ours, &reference);
+                assert!(
+                    d < 2e-5,
+                    "{name}, width {}: off by {d} of the range",
+                    cfg.hidden_size
+                );
+            }
+        }
+    }
+
+    /// A batch of images with different visible counts gives each image what it gets alone.
+    #[test]
+    fn a_batch_equals_single_calls_on_the_cpu_kernels() {
+        for cfg in configs() {
+            let model = random_model(&cfg);
+            assert!(model.kernels().simd().is_some(), "CPU kernels not selected");
+            let l = cfg.num_patches();
+            let s = cfg.image_size;
+            let x = Tensor::randn(0f32, 1f32, (4, 3, s, s), &Device::Cpu).unwrap();
+            let sets = vec![
+                (0..l).step_by(3).collect::<Vec<_>>(),
+                (0..l).collect(),
+                vec![l - 1],
+                (1..l).step_by(2).collect(),
+            ];
+            let batch = model.forward(&x, &sets).unwrap();
+            for (i, set) in sets.iter().enumerate() {
+                let one = model
+                    .forward(&x.narrow(0, i, 1).unwrap(), std::slice::from_ref(set))
+                    .unwrap();
+                let d = max_rel_diff(&batch.narrow(0, i, 1).unwrap(), &one);
+                assert!(d < 1e-6, "image {i}: batch and single differ by {d}");
+            }
+        }
     }
 }

@@ -4,20 +4,28 @@
 //! polynomial `exp`. The loops that call them live in [`super::simd`], compiled per
 //! instruction-set level. Training uses candle's own GELU, which has a backward pass.
 
+/// 1.5 * 2^23: adding it to a float of magnitude below 2^22 rounds that float to the nearest
+/// integer (ties to even) and leaves the integer in the low mantissa bits.
+const SHIFTER: f32 = 12_582_912.0;
+
 /// exp(x) for x <= 0 to ~1e-7 relative error, branch-free so loops over it vectorise.
 #[inline(always)]
 pub(crate) fn exp_neg(x: f32) -> f32 {
     // exp(x) for x <= 0: x = n ln2 + r, |r| <= ln2/2, e^r by a degree-6 polynomial.
     // Clamped by compare-select, not `f32::max`, so a NaN stays NaN instead of becoming e^-87.
     let x = if x < -87.0 { -87.0 } else { x };
-    let n = (x * std::f32::consts::LOG2_E).round_ties_even();
+    // n by the shifter trick rather than `round` and an `as i32` cast: the cast saturates, and
+    // its range checks made the compiler run this part one lane at a time.
+    let t = x * std::f32::consts::LOG2_E + SHIFTER;
+    let n = t - SHIFTER;
     let r = x - n * 0.693_145_75 - n * 1.428_606_8e-6;
     let p = 1.0
         + r * (1.0
             + r * (0.5
                 + r * (0.166_666_67
                     + r * (0.041_666_668 + r * (0.008_333_334 + r * 0.001_388_889)))));
-    let bits = ((n as i32 + 127) as u32) << 23;
+    // t's bits are SHIFTER's plus n, and -126 <= n <= 0 here, so this is 2^n's exponent field.
+    let bits = t.to_bits().wrapping_sub(SHIFTER.to_bits() - 127) << 23;
     p * f32::from_bits(bits)
 }
 

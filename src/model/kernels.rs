@@ -28,10 +28,159 @@ fn parallelism(threads: usize, macs: usize) -> Parallelism {
     }
 }
 
-/// `dst (n, out) = x (n, k) W^T`, or `dst += x W^T` with `accumulate`; W in PyTorch's
-/// (out, in) layout.
-pub(crate) fn matmul_nt(
+/// Token rows up to which a GEMM against a large weight matrix writes its result column-major.
+/// gemm then reads PyTorch's (out, in) weights in place: with a row-major result it transposes
+/// the problem and re-packs the whole weight matrix on every call, which at batch 1 of ViT-L
+/// was a third of the forward (1.2 GB packed per forward, little arithmetic per packed byte).
+/// The result is transposed back while it is still in cache.
+const STREAM_ROWS: usize = 256;
+
+/// Weight matrices from this many elements up are worth that detour; smaller ones pack in
+/// less time than the transpose back takes.
+const STREAM_WEIGHTS: usize = 1 << 20;
+
+fn streams_weights((n, k, out): (usize, usize, usize)) -> bool {
+    n <= STREAM_ROWS && k * out >= STREAM_WEIGHTS
+}
+
+/// `dst (n, out) += x (n, k) W^T`, W in PyTorch's (out, in) layout.
+pub(crate) fn matmul_nt_acc(
     dst: &mut [f32],
+    x: &[f32],
+    w: &[f32],
+    dims: (usize, usize, usize),
+    threads: usize,
+) {
+    matmul_nt_acc_with(dst, x, w, dims, threads, streams_weights(dims))
+}
+
+fn matmul_nt_acc_with(
+    dst: &mut [f32],
+    x: &[f32],
+    w: &[f32],
+    dims: (usize, usize, usize),
+    threads: usize,
+    stream: bool,
+) {
+    let (n, _, out) = dims;
+    assert_eq!(dst.len(), n * out, "matmul_nt_acc: output does not fit");
+    if stream {
+        let cm = matmul_nt_colmajor(x, w, dims, threads);
+        transpose_rows(&cm, dst, (n, out), true);
+    } else {
+        // SAFETY: dst holds n * out initialised elements (checked above).
+        unsafe { gemm_nt(dst.as_mut_ptr(), x, w, dims, true, threads) }
+    }
+}
+
+/// `x (n, k) W^T` into a new (n, out) buffer. The buffer is never zero-filled: the GEMM writes
+/// every element without reading it, and the fill cost as much as a small layer's bias pass.
+pub(crate) fn matmul_nt(
+    x: &[f32],
+    w: &[f32],
+    dims: (usize, usize, usize),
+    threads: usize,
+) -> Vec<f32> {
+    matmul_nt_with(x, w, dims, threads, streams_weights(dims))
+}
+
+fn matmul_nt_with(
+    x: &[f32],
+    w: &[f32],
+    dims: (usize, usize, usize),
+    threads: usize,
+    stream: bool,
+) -> Vec<f32> {
+    let (n, k, out) = dims;
+    if k == 0 {
+        return vec![0.0; n * out];
+    }
+    if stream {
+        let cm = matmul_nt_colmajor(x, w, dims, threads);
+        let mut dst = vec![0f32; n * out];
+        transpose_rows(&cm, &mut dst, (n, out), false);
+        return dst;
+    }
+    let mut dst = Vec::with_capacity(n * out);
+    // SAFETY: the capacity holds n * out elements; with k > 0 and no accumulation the GEMM
+    // writes each of them exactly once without reading it, so all are initialised before
+    // `set_len`.
+    unsafe {
+        gemm_nt(dst.as_mut_ptr(), x, w, dims, false, threads);
+        dst.set_len(n * out);
+    }
+    dst
+}
+
+/// `x W^T` as a column-major (n, out) buffer: element (i, j) at `j * n + i`.
+fn matmul_nt_colmajor(
+    x: &[f32],
+    w: &[f32],
+    (n, k, out): (usize, usize, usize),
+    threads: usize,
+) -> Vec<f32> {
+    assert!(
+        x.len() == n * k && w.len() == out * k,
+        "matmul: buffers do not fit ({n}, {k}) x ({out}, {k})^T"
+    );
+    let mut cm = vec![0f32; n * out];
+    if n == 0 || out == 0 || k == 0 {
+        return cm;
+    }
+    // SAFETY: cm is column-major (n, out) (column stride n, row stride 1), x is (n, k)
+    // row-major and rhs[kk][j] = w[j * k + kk]; the lengths were checked above.
+    unsafe {
+        gemm(
+            n,
+            out,
+            k,
+            cm.as_mut_ptr(),
+            n as isize,
+            1,
+            false,
+            x.as_ptr(),
+            1,
+            k as isize,
+            w.as_ptr(),
+            k as isize,
+            1,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism(threads, n * k * out),
+        )
+    };
+    cm
+}
+
+/// Row-major `dst (n, out)` from column-major `cm`, added to `dst` with `add`. Tiles of
+/// `TILE` columns keep the column-major reads inside L1.
+fn transpose_rows(cm: &[f32], dst: &mut [f32], (n, out): (usize, usize), add: bool) {
+    const TILE: usize = 32;
+    let rows_per_task = (16 * 1024 / out.max(1)).max(1);
+    dst.par_chunks_mut(rows_per_task * out)
+        .enumerate()
+        .for_each(|(t, block)| {
+            let i0 = t * rows_per_task;
+            for j0 in (0..out).step_by(TILE) {
+                let j1 = (j0 + TILE).min(out);
+                for (r, row) in block.chunks_exact_mut(out).enumerate() {
+                    let i = i0 + r;
+                    for (j, d) in (j0..j1).zip(&mut row[j0..j1]) {
+                        let v = cm[j * n + i];
+                        *d = if add { *d + v } else { v };
+                    }
+                }
+            }
+        });
+}
+
+/// # Safety
+/// `dst` must be valid for writes of n * out elements (and reads too when `accumulate`).
+unsafe fn gemm_nt(
+    dst: *mut f32,
     x: &[f32],
     w: &[f32],
     (n, k, out): (usize, usize, usize),
@@ -39,26 +188,20 @@ pub(crate) fn matmul_nt(
     threads: usize,
 ) {
     assert!(
-        dst.len() == n * out && x.len() == n * k && w.len() == out * k,
-        "matmul_nt: buffers do not fit ({n}, {k}) x ({out}, {k})^T"
+        x.len() == n * k && w.len() == out * k,
+        "matmul: buffers do not fit ({n}, {k}) x ({out}, {k})^T"
     );
-    if n == 0 || out == 0 {
+    if n == 0 || out == 0 || k == 0 {
         return;
     }
-    if k == 0 {
-        if !accumulate {
-            dst.fill(0.0);
-        }
-        return;
-    }
-    // SAFETY: dst is (n, out) row-major, x is (n, k) row-major and rhs[kk][j] = w[j * k + kk];
-    // the lengths were checked above, so every index stays inside the three buffers.
+    // SAFETY: dst is (n, out) row-major (the caller's contract), x is (n, k) row-major and
+    // rhs[kk][j] = w[j * k + kk]; the lengths were checked above.
     unsafe {
         gemm(
             n,
             out,
             k,
-            dst.as_mut_ptr(),
+            dst,
             1,
             out as isize,
             accumulate,
@@ -200,4 +343,52 @@ pub(crate) fn attention(
                 );
             }
         });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Both ways of running a linear layer's GEMM (packed weights with a row-major result, and
+    /// weights read in place with a column-major result turned back) give the naive product,
+    /// fresh and accumulated, at sizes with remainders and on 1 and 2 threads.
+    #[test]
+    fn both_gemm_orientations_match_the_naive_product() {
+        for (n, k, out) in [(1, 3, 5), (50, 64, 96), (197, 40, 33)] {
+            let x: Vec<f32> = (0..n * k)
+                .map(|i| ((i * 7 % 13) as f32 - 6.0) * 0.1)
+                .collect();
+            let w: Vec<f32> = (0..out * k)
+                .map(|i| ((i * 5 % 11) as f32 - 5.0) * 0.1)
+                .collect();
+            let base: Vec<f32> = (0..n * out).map(|i| (i % 3) as f32).collect();
+            let mut want = vec![0f32; n * out];
+            for i in 0..n {
+                for j in 0..out {
+                    want[i * out + j] = (0..k).map(|kk| x[i * k + kk] * w[j * k + kk]).sum();
+                }
+            }
+            for threads in [1, 2] {
+                for stream in [false, true] {
+                    let got = matmul_nt_with(&x, &w, (n, k, out), threads, stream);
+                    let mut acc = base.clone();
+                    matmul_nt_acc_with(&mut acc, &x, &w, (n, k, out), threads, stream);
+                    for i in 0..n * out {
+                        let tag =
+                            format!("({n}, {k}, {out}) threads {threads} stream {stream} at {i}");
+                        assert!(
+                            (got[i] - want[i]).abs() < 1e-4,
+                            "{tag}: {} vs {}",
+                            got[i],
+                            want[i]
+                        );
+                        assert!(
+                            (acc[i] - base[i] - want[i]).abs() < 1e-4,
+                            "{tag}: accumulated"
+                        );
+                    }
+                }
+            }
+        }
+    }
 }
