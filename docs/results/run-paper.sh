@@ -34,11 +34,16 @@ timed navigate-20 $bin/mapmae-navigate --nav-maps 5 --pairs 20 --horizon 1,2,3,a
 timed navigate-100 $bin/mapmae-navigate --nav-maps 25 --pairs 100 --horizon 1,2,3,all \
   --out "$OUT/navigate-100"
 # Exploration (skipped for the baseline, whose KMeans-U2 variance means nothing): aerial, 50
-# validation maps x 10 runs x the four algorithms, KMeans-U2 in its three readings (weighted by
-# uncertainty, the default; non-zero; quantile).
+# validation maps x 10 runs x the four algorithms (KMeans-U2 in its default reading, weighted by
+# uncertainty), then KMeans-U2's three readings beside KMeans-U on 10 maps x 2 runs (the
+# non-zero and quantile readings revisit explored cells at 9 forwards a step, so they are run
+# smaller, with a 60-step cap).
 if [ "$MODEL" != nearest ]; then
   timed explore $bin/mapmae-explore --maps-limit ${MAPS:-50} --runs ${RUNS:-10} \
-    --u2-rules weighted,non_zero,quantile --out "$OUT/explore"
+    --u2-rules weighted --out "$OUT/explore"
+  timed explore-u2 $bin/mapmae-explore --maps-limit ${U2_MAPS:-10} --runs ${U2_RUNS:-2} \
+    --algorithms kmeans_u,kmeans_u2 --u2-rules weighted,non_zero,quantile --max-steps 60 \
+    --out "$OUT/explore-u2"
 fi
 for f in "$OUT"/*/*.md; do echo "== $f"; cat "$f"; done
 cat "$OUT/timings.txt"
