@@ -1052,8 +1052,8 @@ components:
     Coords:
       type: string
       description: |-
-        Which way `y` runs in the request's cells: `image` (row 0 at the top, the default) or
-        `grid` (ROS OccupancyGrid rows, row 0 at the bottom).
+        Which way `y` runs in the request's cells and centres, in and out: `image` (row 0 at the
+        top, the default) or `grid` (ROS OccupancyGrid rows, row 0 at the bottom).
       enum:
       - image
       - grid
@@ -1158,6 +1158,17 @@ components:
                   - occupancy
                   - binary
                 - type: 'null'
+        motion:
+          oneOf:
+          - type: string
+            description: How the robots move, driving through free space or flying over obstacles.
+            enum:
+            - ground
+            - aerial
+          - type: 'null'
+          description: |-
+            How the robots move (default `ground`); `aerial` robots fly over obstacles, so every cell
+            is reachable, robots may stand over walls and distances are straight lines.
         phase:
           $ref: '#/components/schemas/ExplorePhase'
           description: The `phase` of the previous step's answer.
@@ -1210,6 +1221,20 @@ components:
           format: double
           description: Largest centre move in pixels that still counts as stable (default 1).
           minimum: 0
+        u2_rule:
+          oneOf:
+          - type: string
+            description: KMeans-U2's reading of the paper's rule on which cells to cluster.
+            enum:
+            - weighted
+            - non_zero
+            - quantile
+          - type: 'null'
+          description: |-
+            KMeans-U2's reading of the paper's rule (default `weighted`: unexplored cells only,
+            weighted by their variance, so a run ends once everything is seen; `non_zero` and
+            `quantile` also cluster explored free cells above `variance_threshold`, default 0 and the
+            `variance_quantile` respectively).
         uncertainty:
           oneOf:
           - $ref: '#/components/schemas/UncertaintyOptions'
@@ -1905,6 +1930,22 @@ components:
             y:
               type: integer
               minimum: 0
+        horizon:
+          oneOf:
+          - oneOf:
+            - type: object
+              required:
+              - fov_rings
+              properties:
+                fov_rings:
+                  type: integer
+                  maximum: 3
+                  minimum: 1
+              additionalProperties: false
+            - type: string
+              enum:
+              - all
+          - type: 'null'
         include_costmap:
           type: boolean
           description: Return the Nav2 costmap (0..252 free/inflated, 253 inscribed, 254 lethal, 255 unknown) as a grey PNG, base64.

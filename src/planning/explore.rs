@@ -88,7 +88,7 @@ pub enum ExplorePhase {
     Return,
 }
 
-/// How the robots move (module docs).
+/// How the robots move, driving through free space or flying over obstacles.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Motion {
@@ -97,7 +97,7 @@ pub enum Motion {
     Aerial,
 }
 
-/// Which cells KMeans-U2 clusters (module docs).
+/// KMeans-U2's reading of the paper's rule on which cells to cluster.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum U2Rule {
