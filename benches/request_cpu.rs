@@ -12,7 +12,6 @@ use mapmae::mapio::{
     self, composite, decode_map, encode, unframe, DecodeLimits, MaskSpec, Modality,
     ModalityOptions, PrepareOptions,
 };
-use mapmae::model::imaging::unit_chw_to_rgb;
 use mapmae::predictor::{MapPredictor, PredictError, PredictInput};
 use mapmae::server::{build_state, load_predictor, router, ServerConfig};
 use std::sync::Arc;
@@ -110,9 +109,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     row(
         "prediction to RGB8",
-        time(runs, || unit_chw_to_rgb(&unit, side, side)),
+        time(runs, || mapmae::inference::to_rgb(&unit, side)),
     );
-    let pred = unit_chw_to_rgb(&unit, side, side);
+    let pred = mapmae::inference::to_rgb(&unit, side);
     let framing = &prepared.framed.framing;
     row(
         "unframe",
@@ -127,7 +126,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let comp = composite(&prepared.input.rgb, known, &stitched)?;
     let labels = mapmae::labels::LabelRule::NEAREST;
     row(
-        "labels (classify + to RGB)",
+        "labels (JSON or output=labels only)",
         time(runs, || labels.classify(&comp).to_rgb()),
     );
     row(

@@ -119,7 +119,7 @@ fn frame_inputs(prepared: &Prepared) -> Vec<PredictInput> {
 /// `model::imaging::unit_chw_to_rgb` (the tests hold the two equal), but without a `roundf`
 /// library call per value: on the request path that call was the largest cost of turning a
 /// prediction back into pixels.
-fn to_rgb(unit: &[f32], side: usize) -> RgbImage {
+pub fn to_rgb(unit: &[f32], side: usize) -> RgbImage {
     let hw = side * side;
     let (r, rest) = unit.split_at(hw);
     let (g, b) = rest.split_at(hw);

@@ -329,11 +329,15 @@ pub fn effective_mask(
     }
     let mut known = frame_known.to_vec();
     let mut counts = vec![0usize; g.len()];
+    // One set lookup per patch, not per pixel: this runs on every request.
+    let hidden: Vec<bool> = (0..g.len())
+        .map(|p| requested.is_some_and(|r| !r.contains(&p)))
+        .collect();
     for y in 0..side {
         for x in 0..side {
             let p = g.patch_of_pixel(x, y);
             let i = y * side + x;
-            if requested.is_some_and(|r| !r.contains(&p)) {
+            if hidden[p] {
                 known[i] = false;
             }
             if known[i] {
