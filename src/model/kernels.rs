@@ -69,7 +69,17 @@ fn matmul_nt_acc_with(
         transpose_rows(&cm, dst, (n, out), true);
     } else {
         // SAFETY: dst holds n * out initialised elements (checked above).
-        unsafe { gemm_nt(dst.as_mut_ptr(), x, w, dims, true, threads) }
+        unsafe {
+            gemm_nt(
+                dst.as_mut_ptr(),
+                (1, out as isize),
+                x,
+                w,
+                dims,
+                true,
+                threads,
+            )
+        }
     }
 }
 
@@ -106,7 +116,15 @@ fn matmul_nt_with(
     // writes each of them exactly once without reading it, so all are initialised before
     // `set_len`.
     unsafe {
-        gemm_nt(dst.as_mut_ptr(), x, w, dims, false, threads);
+        gemm_nt(
+            dst.as_mut_ptr(),
+            (1, out as isize),
+            x,
+            w,
+            dims,
+            false,
+            threads,
+        );
         dst.set_len(n * out);
     }
     dst
@@ -119,37 +137,18 @@ fn matmul_nt_colmajor(
     (n, k, out): (usize, usize, usize),
     threads: usize,
 ) -> Vec<f32> {
-    assert!(
-        x.len() == n * k && w.len() == out * k,
-        "matmul: buffers do not fit ({n}, {k}) x ({out}, {k})^T"
-    );
     let mut cm = vec![0f32; n * out];
-    if n == 0 || out == 0 || k == 0 {
-        return cm;
-    }
-    // SAFETY: cm is column-major (n, out) (column stride n, row stride 1), x is (n, k)
-    // row-major and rhs[kk][j] = w[j * k + kk]; the lengths were checked above.
+    // SAFETY: cm holds n * out elements, addressed column-major (column stride n, row
+    // stride 1).
     unsafe {
-        gemm(
-            n,
-            out,
-            k,
+        gemm_nt(
             cm.as_mut_ptr(),
-            n as isize,
-            1,
+            (n as isize, 1),
+            x,
+            w,
+            (n, k, out),
             false,
-            x.as_ptr(),
-            1,
-            k as isize,
-            w.as_ptr(),
-            k as isize,
-            1,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            parallelism(threads, n * k * out),
+            threads,
         )
     };
     cm
@@ -177,10 +176,15 @@ fn transpose_rows(cm: &[f32], dst: &mut [f32], (n, out): (usize, usize), add: bo
         });
 }
 
+/// `dst (n, out) (+)= x W^T` with `dst` addressed by (column stride, row stride): (1, out) is
+/// row-major, (n, 1) column-major.
+///
 /// # Safety
-/// `dst` must be valid for writes of n * out elements (and reads too when `accumulate`).
+/// `dst` must be valid for writes of n * out elements at those strides (and reads too when
+/// `accumulate`).
 unsafe fn gemm_nt(
     dst: *mut f32,
+    (dst_cs, dst_rs): (isize, isize),
     x: &[f32],
     w: &[f32],
     (n, k, out): (usize, usize, usize),
@@ -194,16 +198,16 @@ unsafe fn gemm_nt(
     if n == 0 || out == 0 || k == 0 {
         return;
     }
-    // SAFETY: dst is (n, out) row-major (the caller's contract), x is (n, k) row-major and
-    // rhs[kk][j] = w[j * k + kk]; the lengths were checked above.
+    // SAFETY: dst is (n, out) at the given strides (the caller's contract), x is (n, k)
+    // row-major and rhs[kk][j] = w[j * k + kk]; the lengths were checked above.
     unsafe {
         gemm(
             n,
             out,
             k,
             dst,
-            1,
-            out as isize,
+            dst_cs,
+            dst_rs,
             accumulate,
             x.as_ptr(),
             1,
