@@ -108,36 +108,21 @@ struct Binary {
 
 impl Binary {
     fn start(args: &[&str]) -> Binary {
-        use std::io::BufRead;
         let dir = tempfile::tempdir().unwrap();
         let log = dir.path().join("stderr.log");
-        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_mapmae-server"))
-            .args(["--port", "0", "--model"])
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_mapmae-server"));
+        cmd.args(["--port", "0", "--model"])
             .arg(tiny_model_dir())
             .args(args)
             .env("MAPMAE_LOG", "debug")
-            .stdin(std::process::Stdio::null())
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::fs::File::create(&log).unwrap())
-            .spawn()
-            .expect("the server binary starts");
-        let mut line = String::new();
-        std::io::BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        let url = line
-            .trim()
-            .rsplit(' ')
-            .next()
-            .filter(|u| u.starts_with("http://127.0.0.1:"))
-            .unwrap_or_else(|| {
-                let _ = child.kill();
-                panic!(
-                    "no listening line: {line:?}; stderr: {}",
-                    std::fs::read_to_string(&log).unwrap_or_default()
-                )
-            })
-            .to_string();
+            .stderr(std::fs::File::create(&log).unwrap());
+        let (child, addr) = start_binary(&mut cmd, || {
+            format!(
+                "stderr: {}",
+                std::fs::read_to_string(&log).unwrap_or_default()
+            )
+        });
+        let url = format!("http://{addr}");
         Binary {
             child,
             url,

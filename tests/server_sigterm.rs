@@ -6,23 +6,36 @@ mod common;
 
 use common::*;
 use mapmae::server::ServerConfig;
-use std::io::BufRead;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
 /// Clients whose requests are admitted before the signal.
 const ADMITTED: usize = 12;
-/// Far more than loopback needs to deliver a small request, far less than the queued work takes.
-const SETTLE: Duration = Duration::from_millis(1000);
+/// How long the admitted requests may take to be read and queued on a loaded machine.
+const ADMIT_LIMIT: Duration = Duration::from_secs(20);
 /// Longer than the queued work on a loaded 2-core machine, shorter than the 70 s drain bound.
 const EXIT_LIMIT: Duration = Duration::from_secs(60);
 
-/// Starts the binary with one worker and one map per forward, so the admitted work queues.
-fn start_server() -> (Child, std::net::SocketAddr) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_mapmae-server"))
-        .args(["--port", "0", "--workers", "1", "--max-batch", "1"])
+/// The server process, killed if a failed assertion leaves it running.
+struct Server(Child);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+/// Starts the binary with one worker and one map per forward, so the admitted work queues: a
+/// request's samples then run as one job each, one after the other, so each request has at most
+/// one job in the queue and at most one job computes.
+fn start_server() -> (Server, std::net::SocketAddr) {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_mapmae-server"));
+    cmd.args(["--port", "0", "--workers", "1", "--max-batch", "1"])
         .args([
             "--queue-depth",
             "1024",
@@ -31,24 +44,9 @@ fn start_server() -> (Child, std::net::SocketAddr) {
             "--model",
         ])
         .arg(ServerConfig::default_model_dir())
-        .env("MAPMAE_LOG", "warn")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("the server binary starts");
-    let mut line = String::new();
-    std::io::BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let addr = line
-        .trim()
-        .strip_prefix("mapmae-server listening on http://")
-        .and_then(|a| a.parse().ok())
-        .unwrap_or_else(|| {
-            let _ = child.kill();
-            panic!("no listening line: {line:?}")
-        });
-    (child, addr)
+        .env("MAPMAE_LOG", "warn");
+    let (child, addr) = start_binary(&mut cmd, String::new);
+    (Server(child), addr)
 }
 
 /// One request on its own connection (`connection: close`), read to the end.
@@ -86,7 +84,7 @@ fn queue_size(metrics: &str) -> f64 {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_admitted_request_is_answered_in_full_and_the_server_exits_0() {
-    let (mut child, addr) = tokio::task::spawn_blocking(start_server).await.unwrap();
+    let (mut server, addr) = tokio::task::spawn_blocking(start_server).await.unwrap();
     let map = png(&floor_map().to_rgb());
     let head = |path: &str| {
         format!(
@@ -110,22 +108,25 @@ async fn every_admitted_request_is_answered_in_full_and_the_server_exits_0() {
             tokio::spawn(async move { request(addr, &head, &map).await })
         })
         .collect();
-    tokio::time::sleep(SETTLE).await;
-    let metrics = request(
-        addr,
-        &format!("GET /metrics HTTP/1.1\r\nhost: {addr}\r\nconnection: close\r\n\r\n"),
-        b"",
-    )
-    .await
-    .unwrap();
-    let queued = queue_size(&String::from_utf8_lossy(&metrics));
-    assert!(
-        queued >= 2.0,
-        "only {queued} jobs queued at the signal: the test would not test a drain under load"
-    );
+    // All admitted: one job computing and every other request's next job queued. Until then
+    // some request may still be unread, and a request the server never read is not admitted.
+    let metrics_get = format!("GET /metrics HTTP/1.1\r\nhost: {addr}\r\nconnection: close\r\n\r\n");
+    let waiting = Instant::now();
+    let queued = loop {
+        let metrics = request(addr, &metrics_get, b"").await.unwrap();
+        let queued = queue_size(&String::from_utf8_lossy(&metrics));
+        if queued >= (ADMITTED - 1) as f64 {
+            break queued;
+        }
+        assert!(
+            waiting.elapsed() < ADMIT_LIMIT,
+            "only {queued} jobs queued after {ADMIT_LIMIT:?}: not every request was admitted"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
     let signalled = Instant::now();
     let kill = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
+        .args(["-TERM", &server.0.id().to_string()])
         .status()
         .expect("kill runs");
     assert!(kill.success());
@@ -138,7 +139,10 @@ async fn every_admitted_request_is_answered_in_full_and_the_server_exits_0() {
             let (mut refused, mut answered) = (0usize, 0usize);
             while signalled.elapsed() < EXIT_LIMIT {
                 match request(addr, &inpaint, &map).await {
-                    Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => break,
+                    Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
+                        refused += 1;
+                        break;
+                    }
                     // Accepted by the kernel after the listener closed, then reset: not admitted.
                     Err(_) => refused += 1,
                     Ok(answer) => match parse(&answer) {
@@ -179,17 +183,17 @@ async fn every_admitted_request_is_answered_in_full_and_the_server_exits_0() {
     }
 
     let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
+        if let Some(s) = server.0.try_wait().unwrap() {
             break s;
         }
         if signalled.elapsed() > EXIT_LIMIT {
-            let _ = child.kill();
             panic!("still running {EXIT_LIMIT:?} after SIGTERM");
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
     assert!(status.success(), "exit status after SIGTERM: {status}");
     let (refused, answered) = late.await.unwrap();
+    assert!(refused + answered > 0, "no late request was tried");
     eprintln!(
         "{ADMITTED} admitted answered in full; {queued} jobs queued at the signal; exit after {:?}; \
          late requests: {refused} refused, {answered} answered",

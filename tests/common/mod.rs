@@ -126,3 +126,33 @@ pub fn decode_png(b64: &str) -> RgbImage {
     let bytes = mapmae::mapio::encode::base64_decode(b64).unwrap();
     image::load_from_memory(&bytes).unwrap().to_rgb8()
 }
+
+/// Spawns the server binary `cmd` describes (stdin closed, stdout piped) and waits for its
+/// `listening on` line, the address it bound (`--port 0` picks a free one). Without that line
+/// the child is killed and the panic adds `context()`, e.g. the log it wrote.
+pub fn start_binary(
+    cmd: &mut std::process::Command,
+    context: impl FnOnce() -> String,
+) -> (std::process::Child, std::net::SocketAddr) {
+    use std::io::BufRead;
+    let mut child = cmd
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("the server binary starts");
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    match line
+        .trim()
+        .strip_prefix("mapmae-server listening on http://")
+        .and_then(|a| a.parse().ok())
+    {
+        Some(addr) => (child, addr),
+        None => {
+            let _ = child.kill();
+            panic!("no listening line: {line:?}; {}", context())
+        }
+    }
+}
