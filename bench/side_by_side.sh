@@ -20,6 +20,7 @@
 #                                                                          [$TMPDIR/mapmae-vitl-random]
 #   MAP         the map both get                                           [tests/fixtures/maps/smoke_map.png]
 #   CASES       which cases to run, a subset of "inpaint uncertainty large"
+#   LARGE_SECS  seconds per ViT-L run (a ViT-L forward takes seconds)        [max(SECONDS, 30)]
 #   SERVER_BIN  [target/release/mapmae-server]; RUST_ARGS, PEER_ARGS: extra server flags
 #   OUT         where the raw result lines go                              [$TMPDIR/mapmae-side-by-side]
 # Needs wrk (apt-get install wrk) and a release build (cargo build --release).
@@ -27,6 +28,7 @@ set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 RUNS=${1:-3}
 SECS=${2:-10}
+LARGE_SECS=${LARGE_SECS:-$((SECS > 30 ? SECS : 30))}
 TMP=${TMPDIR:-/tmp}
 VENV=${VENV:-/work/venv-torch}
 PEER_DIR=${PEER_DIR:-$ROOT/../shared/peer}
@@ -61,9 +63,12 @@ waitup() { for _ in $(seq 1 600); do curl -sf "http://127.0.0.1:$1/health" >/dev
 rss() { ps -o rss= --pid "$1" --ppid "$1" | awk '{s+=$1} END {printf "%.0f", s/1024}'; }
 
 SERVER_PID=
+# Stops the server; one still draining requests wrk gave up on gets 20 s, then SIGKILL.
 stop() {
   if [ -n "$SERVER_PID" ]; then
     kill -TERM "$SERVER_PID" 2>/dev/null || true
+    for _ in $(seq 1 40); do kill -0 "$SERVER_PID" 2>/dev/null || break; sleep 0.5; done
+    kill -KILL "$SERVER_PID" 2>/dev/null || true
     wait "$SERVER_PID" 2>/dev/null || true
     SERVER_PID=
   fi
@@ -96,6 +101,7 @@ measure() {
   shift 4
   for c in "$@"; do
     local secs=$SECS
+    [ "$case" = large ] && secs=$LARGE_SECS
     line=$(wrk -t1 -c"$c" -d"${secs}s" --timeout 60s -s "$PEER_DIR/post.lua" "http://127.0.0.1:$port$ep" 2>&1 | grep RESULT) \
       || { echo "side_by_side: wrk failed for $case $side c=$c" >&2; exit 1; }
     echo "case=$case side=$side c=$c ${line#RESULT } rss_mib=$(rss "$SERVER_PID")" | tee -a "$RAW" >&2
