@@ -3,11 +3,11 @@
 //!
 //! Why by model size: a small model's GEMMs (128 wide for the default maps model) are too small
 //! to split well, so a second thread in the same forward mostly waits at barriers, while a
-//! second forward on its own core does full work; on the default model 2 workers x 1 thread
-//! served more requests per second at lower latency than 1 x 2 (the README's serving section
-//! has the runs). A ViT-L-sized forward is long and its GEMMs split well, and two of them at
-//! once would double the activation memory and each take twice as long, so big models get one
-//! worker on every core.
+//! second forward on its own core does full work; on the default model 2 single-threaded
+//! forwards at once served more requests per second than one forward over both cores at 1 and
+//! 8 clients (the README's serving section has the runs). A ViT-L-sized forward is long and
+//! its GEMMs split well, and two of them at once would double the activation memory and each
+//! take twice as long, so big models get one worker on every core.
 
 /// Models with fewer parameters than this run one single-threaded forward per core; larger
 /// ones run one forward over every core. Between the default maps model (1.3 M) and ViT-B
