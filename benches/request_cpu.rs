@@ -71,7 +71,11 @@ fn row(name: &str, t: [Duration; 3]) {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let map = arg(&args, "--map").unwrap_or_else(|| {
-        concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/maps/smoke_map.png").into()
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/maps/smoke_map.png"
+        )
+        .into()
     });
     let runs: usize = arg(&args, "--runs")
         .map(|s| s.parse())
@@ -93,7 +97,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let decoded = decode();
     row(
         "mask + frame (prepare)",
-        time(runs, || mapio::prepare(&decoded.input, &spec, &opts).unwrap()),
+        time(runs, || {
+            mapio::prepare(&decoded.input, &spec, &opts).unwrap()
+        }),
     );
     let prepared = mapio::prepare(&decoded.input, &spec, &opts)?;
     let tile = &prepared.framed.tiles[0];
@@ -115,13 +121,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let framing = &prepared.framed.framing;
     row(
         "unframe",
-        time(runs, || unframe(framing, std::slice::from_ref(&pred)).unwrap()),
+        time(runs, || {
+            unframe(framing, std::slice::from_ref(&pred)).unwrap()
+        }),
     );
     let stitched = unframe(framing, std::slice::from_ref(&pred))?;
     let known = &prepared.input.known;
     row(
         "paste-back (composite)",
-        time(runs, || composite(&prepared.input.rgb, known, &stitched).unwrap()),
+        time(runs, || {
+            composite(&prepared.input.rgb, known, &stitched).unwrap()
+        }),
     );
     let comp = composite(&prepared.input.rgb, known, &stitched)?;
     let labels = mapmae::labels::LabelRule::NEAREST;
@@ -151,7 +161,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let once = |app: axum::Router| async move {
             let r = app.oneshot(request()).await.unwrap();
             assert!(r.status().is_success(), "{}", r.status());
-            axum::body::to_bytes(r.into_body(), usize::MAX).await.unwrap()
+            axum::body::to_bytes(r.into_body(), usize::MAX)
+                .await
+                .unwrap()
         };
         once(app.clone()).await;
         let mut t = Vec::with_capacity(runs);
