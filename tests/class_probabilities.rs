@@ -1,0 +1,177 @@
+//! A class-probability model behind the HTTP API: clean 3-class answers, probabilities on
+//! request, one-forward uncertainty methods; and the refusals an RGB model gives for them.
+
+mod common;
+
+use axum::http::StatusCode;
+use common::*;
+use mapmae::model::config::OutputKind;
+use mapmae::model::weights;
+use mapmae::server::ServerConfig;
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+/// A tiny random class-logit checkpoint, written once per test binary.
+fn class_model_dir() -> PathBuf {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("mapmae-class-model-{}", std::process::id()));
+        let mut cfg = tiny_config();
+        cfg.output = OutputKind::ClassLogits;
+        weights::write_random_checkpoint(&dir, &cfg, 7).expect("write class model");
+        dir
+    })
+    .clone()
+}
+
+async fn class_app() -> axum::Router {
+    let mut cfg = ServerConfig::for_model(class_model_dir().display().to_string());
+    cfg.port = 0;
+    app_with(cfg).await.0
+}
+
+const CLASS_COLOURS: [[u8; 3]; 3] = [[0, 255, 0], [255, 0, 0], [0, 0, 255]];
+
+#[tokio::test]
+async fn a_three_class_map_comes_back_as_a_clean_three_class_map() {
+    let app = class_app().await;
+    let map = floor_map();
+    let body = png(&map.to_rgb());
+    for output in ["composite", "prediction", "labels"] {
+        let (status, _, bytes) = send(
+            &app,
+            post_bytes(
+                &format!("/v1/inpaint?fov_rings=2&output={output}"),
+                "image/png",
+                body.clone(),
+            ),
+        )
+        .await;
+        assert_eq!(
+            status,
+            StatusCode::OK,
+            "{}",
+            String::from_utf8_lossy(&bytes)
+        );
+        let img = image::load_from_memory(&bytes).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), (224, 224));
+        let stray = img
+            .pixels()
+            .filter(|p| !CLASS_COLOURS.contains(&p.0))
+            .count();
+        assert_eq!(stray, 0, "{output}: {stray} pixels are no class colour");
+        if output != "prediction" {
+            // The outer two rings are hidden; the centre is known and comes back as sent.
+            for (x, y) in [(112u32, 112u32), (100, 60), (150, 150)] {
+                assert_eq!(img.get_pixel(x, y).0, map.get(x as usize, y as usize).rgb());
+            }
+        }
+    }
+}
+
+#[tokio::test]
+async fn probabilities_come_on_request_and_sum_to_one() {
+    let app = class_app().await;
+    let body = png(&floor_map().to_rgb());
+    let (status, _, bytes) = send(
+        &app,
+        post_bytes(
+            "/v1/inpaint?fov_rings=3&output=probabilities",
+            "image/png",
+            body.clone(),
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let probs = image::load_from_memory(&bytes).unwrap().to_rgb8();
+    for p in probs.pixels() {
+        let sum: u32 = p.0.iter().map(|&v| v as u32).sum();
+        assert!((253..=257).contains(&sum), "{:?} does not sum to 255", p.0);
+    }
+    let json = serde_json::json!({"image": b64(&body), "mask": {"mode": "fov_rings", "rings": 3}});
+    let (status, _, bytes) = send(&app, post_json("/v1/inpaint?probabilities=true", &json)).await;
+    assert_eq!(status, StatusCode::OK);
+    let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    let with = decode_png(v["probabilities_png"].as_str().expect("probabilities_png"));
+    assert_eq!(
+        with, probs,
+        "JSON and bare answers carry the same probabilities"
+    );
+    let (_, _, bytes) = send(&app, post_json("/v1/inpaint", &json)).await;
+    let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    assert!(v.get("probabilities_png").is_none(), "sent unasked");
+    // The prediction is the arg-max of the probabilities.
+    let pred = decode_png(v["prediction_png"].as_str().unwrap());
+    for (q, p) in pred.pixels().zip(probs.pixels()) {
+        let top = (0..3).max_by_key(|&k| p.0[k]).unwrap();
+        if p.0.iter().filter(|&&c| c == p.0[top]).count() == 1 {
+            assert_eq!(q.0[top], 255, "{:?} vs {:?}", q.0, p.0);
+        }
+    }
+}
+
+#[tokio::test]
+async fn one_forward_uncertainty_methods_are_bounded_and_zero_where_observed() {
+    let app = class_app().await;
+    let map = floor_map();
+    let json = serde_json::json!({"image": b64(&png(&map.to_rgb())), "mask": {"mode": "fov_rings", "rings": 2}});
+    for (method, max) in [("entropy", 1.0f32), ("one_minus_max", 2.0 / 3.0 + 1e-6)] {
+        let (status, _, bytes) = send(
+            &app,
+            post_json(&format!("/v1/uncertainty?method={method}"), &json),
+        )
+        .await;
+        assert_eq!(
+            status,
+            StatusCode::OK,
+            "{}",
+            String::from_utf8_lossy(&bytes)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+        assert_eq!(v["method"], method);
+        let raw =
+            mapmae::mapio::encode::base64_decode(v["variance_f32"].as_str().unwrap()).unwrap();
+        let vals: Vec<f32> = raw
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        assert_eq!(vals.len(), 224 * 224);
+        assert!(
+            vals.iter().all(|&u| (0.0..=max).contains(&u)),
+            "{method} out of range"
+        );
+        // Ring 2 hides the outer 32 px; the centre pixel is observed.
+        assert_eq!(vals[112 * 224 + 112], 0.0);
+        assert!(
+            vals[5 * 224 + 5] > 0.0,
+            "{method}: a random model is never certain"
+        );
+    }
+}
+
+#[tokio::test]
+async fn an_rgb_model_refuses_what_needs_class_probabilities() {
+    let app = app().await;
+    let body = png(&floor_map().to_rgb());
+    for uri in [
+        "/v1/uncertainty?fov_rings=2&method=entropy",
+        "/v1/uncertainty?fov_rings=2&method=one_minus_max",
+        "/v1/inpaint?fov_rings=2&output=probabilities",
+    ] {
+        let (status, _, bytes) = send(&app, post_bytes(uri, "image/png", body.clone())).await;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{uri}");
+        assert_eq!(error_type(&bytes), "validation", "{uri}");
+        let msg = String::from_utf8_lossy(&bytes).to_string();
+        assert!(msg.contains("class probabilities"), "{uri}: {msg}");
+    }
+    let (status, _, _) = send(
+        &app,
+        post_bytes(
+            "/v1/uncertainty?fov_rings=2&method=noise_variance",
+            "image/png",
+            body,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+}
