@@ -35,6 +35,16 @@ struct Outcome {
     output: String,
 }
 
+/// Whether the checkpoint the test serves outputs class probabilities: the hooks fit
+/// class-only options of schema-valid cases to the model under test.
+fn serves_class_model() -> bool {
+    let dir = mapmae::server::ServerConfig::default_model_dir();
+    mapmae::model::MaeConfig::from_file(&dir.join("config.json"))
+        .expect("the default model's config.json reads")
+        .output
+        .is_class_logits()
+}
+
 fn run_schemathesis(bin: &Path, url: &str) -> Outcome {
     let hooks = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/schemathesis");
     let work = tempfile::tempdir().expect("temp dir");
@@ -46,6 +56,10 @@ fn run_schemathesis(bin: &Path, url: &str) -> Outcome {
         .args(["--request-timeout", "60", "--no-color"])
         .env("PYTHONPATH", &hooks)
         .env("SCHEMATHESIS_HOOKS", "mapmae_hooks")
+        .env(
+            "MAPMAE_CLASS_MODEL",
+            if serves_class_model() { "1" } else { "0" },
+        )
         .current_dir(work.path())
         .stdin(Stdio::null())
         .stdout(file.try_clone().expect("log handle"))

@@ -10,6 +10,7 @@ Negative cases are sent untouched.
 """
 
 import base64
+import os
 import struct
 import zlib
 
@@ -20,6 +21,8 @@ from hypothesis import strategies as st
 # below map_server's free threshold as a grey level.
 FREE = (200, 255, 200)
 PLAN_PATHS = ("/v1/plan/navigate", "/v1/plan/explore")
+# Set by tests/schemathesis.rs from the served model's config.json.
+CLASS_MODEL = os.environ.get("MAPMAE_CLASS_MODEL") == "1"
 
 
 def _chunk(kind, data):
@@ -148,8 +151,28 @@ def _is_positive(case):
         return False
 
 
+# Options that only a class-probability model can answer (a documented 422 elsewhere). The
+# server under test serves the default checkpoint, so a positive case asking for them is fitted
+# to what that model offers, the way maps are fitted to their robots below.
+CLASS_ONLY_QUERY = {"probabilities": (True, "true"), "method": ("entropy", "one_minus_max")}
+CLASS_ONLY_OUTPUT = "probabilities"
+
+
+def _fit_query(case, class_model):
+    query = getattr(case, "query", None)
+    if class_model or not isinstance(query, dict):
+        return
+    for name, values in CLASS_ONLY_QUERY.items():
+        if query.get(name) in values:
+            del query[name]
+    if query.get("output") == CLASS_ONLY_OUTPUT:
+        del query["output"]
+
+
 @schemathesis.hook
 def before_call(context, case, kwargs):
+    if _is_positive(case):
+        _fit_query(case, CLASS_MODEL)
     body = case.body
     if not _is_positive(case) or not isinstance(body, dict):
         return
