@@ -188,6 +188,15 @@ paths:
           - composite
           - prediction
           - labels
+          - probabilities
+      - name: probabilities
+        in: query
+        description: |-
+          JSON answers: also send `probabilities_png` (class-probability models only; 422
+          otherwise).
+        required: false
+        schema:
+          type: boolean
       requestBody:
         content:
           application/json:
@@ -807,7 +816,9 @@ paths:
     post:
       tags:
       - predict
-      summary: 'Per-pixel uncertainty: variance of n predictions on noise-perturbed inputs.'
+      summary: |-
+        Per-pixel uncertainty: variance of n predictions on noise-perturbed inputs (the default), or
+        from one forward the entropy or 1 - max of the class probabilities (`method`).
       operationId: uncertainty
       parameters:
       - name: modality
@@ -862,9 +873,23 @@ paths:
           enum:
           - heatmap
           - mean
+      - name: method
+        in: query
+        description: |-
+          How uncertainty is computed (JSON bodies too; default `noise_variance`, the paper's).
+          `entropy` and `one_minus_max` take one forward and need a model that outputs class
+          probabilities (`mapmae_output: class_logits` in its config.json); 422 otherwise.
+        required: false
+        schema:
+          type: string
+          description: How per-pixel uncertainty is computed.
+          enum:
+          - noise_variance
+          - entropy
+          - one_minus_max
       - name: n
         in: query
-        description: Samples (default 8).
+        description: Samples of `noise_variance` (default 8).
         required: false
         schema:
           type: integer
@@ -872,7 +897,7 @@ paths:
           minimum: 2
       - name: sigma
         in: query
-        description: Noise, unit pixel range (default 0.05).
+        description: Noise of `noise_variance`, unit pixel range (default 0.05).
         required: false
         schema:
           type: number
@@ -1503,7 +1528,17 @@ components:
           description: The palette labels refer to, `#rrggbb`.
         prediction_png:
           type: string
-          description: The model's raw output for every pixel, PNG base64.
+          description: |-
+            The model's raw output for every pixel, PNG base64; for class-probability models the
+            colour of each pixel's most likely class.
+        probabilities_png:
+          type:
+          - string
+          - 'null'
+          description: |-
+            With `probabilities=true` (class-probability models): every pixel's probabilities of
+            occupied, free and outside as its red, green and blue channel, round(255 p), PNG
+            base64. At observed pixels they are the model's own reconstruction.
         timings_ms:
           $ref: '#/components/schemas/TimingsMs'
         width:
@@ -2281,6 +2316,13 @@ components:
         queue:
           type: number
           format: double
+    UncertaintyMethod:
+      type: string
+      description: How per-pixel uncertainty is computed.
+      enum:
+      - noise_variance
+      - entropy
+      - one_minus_max
     UncertaintyOptions:
       type: object
       description: The noise-perturbation settings used when a step needs uncertainty.
@@ -2319,6 +2361,7 @@ components:
       - model
       - width
       - height
+      - method
       - n
       - sigma
       - seed
@@ -2340,7 +2383,12 @@ components:
           $ref: '#/components/schemas/MaskReport'
         mean_png:
           type: string
-          description: Mean of the n predictions with known pixels pasted back, PNG base64.
+          description: |-
+            Mean of the n predictions with known pixels pasted back, PNG base64 (one-forward
+            methods: the prediction).
+        method:
+          $ref: '#/components/schemas/UncertaintyMethod'
+          description: How the values were computed; `n` and `sigma` apply to `noise_variance` only.
         model:
           type: string
         n:
@@ -2365,7 +2413,11 @@ components:
           description: The same values as a JSON array, when `variance_as_array` was set.
         variance_f32:
           type: string
-          description: Per-pixel variance summed over channels (unit range), little-endian f32, row-major, base64.
+          description: |-
+            Per-pixel uncertainty, little-endian f32, row-major, base64: for `noise_variance` the
+            variance summed over channels (unit range), for `entropy` the class entropy over ln 3
+            (0 to 1), for `one_minus_max` 1 - the largest class probability (0 to 2/3). 0 at observed
+            pixels.
         variance_max:
           type: number
           format: float
