@@ -23,7 +23,7 @@ use crate::model::config::OutputKind;
 use crate::predictor::PredictInput;
 use image::RgbImage;
 use rand::SeedableRng;
-use rand_distr::{Distribution, Normal};
+use rand_distr::Normal;
 use std::ops::{Add, AddAssign};
 use std::time::Duration;
 
@@ -343,18 +343,7 @@ pub async fn uncertainty_raw(
     let mut means = Vec::new();
     for base in frame_inputs(prepared) {
         let samples: Vec<PredictInput> = (0..params.samples)
-            .map(|_| {
-                let mut s = base.clone();
-                for c in 0..3 {
-                    for i in 0..hw {
-                        if s.known[i] {
-                            let v = s.pixels[c * hw + i] + normal.sample(&mut rng);
-                            s.pixels[c * hw + i] = v.clamp(0.0, 1.0);
-                        }
-                    }
-                }
-                s
-            })
+            .map(|_| base.with_noise(&normal, &mut rng))
             .collect();
         let mut outputs = Vec::with_capacity(samples.len());
         for chunk in samples.chunks(engine.config().max_batch.max(1)) {

@@ -22,6 +22,30 @@ pub struct PredictInput {
     pub known: Vec<bool>,
 }
 
+impl PredictInput {
+    /// A copy with Gaussian noise on the observed pixels only, clamped to the unit range: the
+    /// sample the noise-variance uncertainty draws, so the server and the evaluator perturb
+    /// maps the same way. Unobserved pixels carry no information and stay as they are.
+    pub fn with_noise(
+        &self,
+        normal: &rand_distr::Normal<f32>,
+        rng: &mut impl rand::Rng,
+    ) -> PredictInput {
+        use rand_distr::Distribution;
+        let mut s = self.clone();
+        let hw = s.known.len();
+        for c in 0..3 {
+            for i in 0..hw {
+                if s.known[i] {
+                    let v = s.pixels[c * hw + i] + normal.sample(rng);
+                    s.pixels[c * hw + i] = v.clamp(0.0, 1.0);
+                }
+            }
+        }
+        s
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum PredictError {
     #[error(transparent)]

@@ -32,6 +32,11 @@ async fn class_app() -> axum::Router {
 
 const CLASS_COLOURS: [[u8; 3]; 3] = [[0, 255, 0], [255, 0, 0], [0, 0, 255]];
 
+/// A 200, or the server's error message as the failure.
+fn assert_ok(status: StatusCode, body: &[u8]) {
+    assert_eq!(status, StatusCode::OK, "{}", String::from_utf8_lossy(body));
+}
+
 #[tokio::test]
 async fn a_three_class_map_comes_back_as_a_clean_three_class_map() {
     let app = class_app().await;
@@ -47,12 +52,7 @@ async fn a_three_class_map_comes_back_as_a_clean_three_class_map() {
             ),
         )
         .await;
-        assert_eq!(
-            status,
-            StatusCode::OK,
-            "{}",
-            String::from_utf8_lossy(&bytes)
-        );
+        assert_ok(status, &bytes);
         let img = image::load_from_memory(&bytes).unwrap().to_rgb8();
         assert_eq!(img.dimensions(), (224, 224));
         let stray = img
@@ -121,12 +121,7 @@ async fn one_forward_uncertainty_methods_are_bounded_and_zero_where_observed() {
             post_json(&format!("/v1/uncertainty?method={method}"), &json),
         )
         .await;
-        assert_eq!(
-            status,
-            StatusCode::OK,
-            "{}",
-            String::from_utf8_lossy(&bytes)
-        );
+        assert_ok(status, &bytes);
         let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
         assert_eq!(v["method"], method);
         let raw =

@@ -23,7 +23,7 @@
 use image::RgbImage;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
+use rand_distr::Normal;
 use serde::Serialize;
 
 use crate::scoring::calibration::{auroc, Reliability};
@@ -259,18 +259,7 @@ fn noise_variance(
         .map_err(|e| EvalError::Invalid(format!("noise sigma: {e}")))?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let samples: Vec<PredictInput> = (0..opts.noise_samples.max(2))
-        .map(|_| {
-            let mut s = input.clone();
-            for c in 0..3 {
-                for i in 0..hw {
-                    if s.known[i] {
-                        let v = s.pixels[c * hw + i] + normal.sample(&mut rng);
-                        s.pixels[c * hw + i] = v.clamp(0.0, 1.0);
-                    }
-                }
-            }
-            s
-        })
+        .map(|_| input.with_noise(&normal, &mut rng))
         .collect();
     let outs = predictor.predict(&samples)?;
     let n = outs.len() as f32;
