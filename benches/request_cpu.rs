@@ -115,9 +115,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     row(
         "prediction to RGB8",
-        time(runs, || mapmae::inference::to_rgb(&unit, side)),
+        time(runs, || {
+            mapmae::model::imaging::unit_chw_to_rgb(&unit, side, side)
+        }),
     );
-    let pred = mapmae::inference::to_rgb(&unit, side);
+    let pred = mapmae::model::imaging::unit_chw_to_rgb(&unit, side, side);
     let framing = &prepared.framed.framing;
     row(
         "unframe",

@@ -20,6 +20,7 @@ use crate::engine::{Engine, EngineError, JobResult};
 use crate::grid::ClassMap;
 use crate::mapio::{self, EffectiveMask, MapIoError, Modality, Palette, Prepared};
 use crate::model::config::OutputKind;
+use crate::model::imaging::unit_chw_to_rgb;
 use crate::predictor::PredictInput;
 use image::RgbImage;
 use rand::SeedableRng;
@@ -115,29 +116,6 @@ fn frame_inputs(prepared: &Prepared) -> Vec<PredictInput> {
         .collect()
 }
 
-/// A unit-range (3, side, side) prediction as RGB8, rounded half away from zero like
-/// `model::imaging::unit_chw_to_rgb` (the tests hold the two equal), but without a `roundf`
-/// library call per value: on the request path that call was the largest cost of turning a
-/// prediction back into pixels.
-pub fn to_rgb(unit: &[f32], side: usize) -> RgbImage {
-    let hw = side * side;
-    let (r, rest) = unit.split_at(hw);
-    let (g, b) = rest.split_at(hw);
-    let mut raw = Vec::with_capacity(3 * hw);
-    for ((&r, &g), &b) in r.iter().zip(g).zip(&b[..hw]) {
-        raw.extend_from_slice(&[unit_to_u8(r), unit_to_u8(g), unit_to_u8(b)]);
-    }
-    RgbImage::from_raw(side as u32, side as u32, raw).expect("3 bytes per pixel of a side^2 map")
-}
-
-/// `(v * 255).round().clamp(0, 255) as u8` by truncation: after the clamp `c - trunc(c)` is
-/// exact, so comparing it with 0.5 rounds ties away from zero as `round` does; NaN gives 0.
-fn unit_to_u8(v: f32) -> u8 {
-    let c = (v * 255.0).clamp(0.0, 255.0);
-    let t = c as u8;
-    t + u8::from(c - t as f32 >= 0.5)
-}
-
 /// The colour of the largest of each pixel's three channels (the first of equals), as RGB8:
 /// the most likely class of a class-probability output.
 fn argmax_rgb(unit: &[f32], side: usize) -> RgbImage {
@@ -182,7 +160,10 @@ pub async fn inpaint(engine: &Engine, prepared: &Prepared) -> Result<Inpainted, 
     let side = engine.predictor().image_size();
     let (outputs, timings) = frame_outputs(engine, prepared).await?;
     let framing = &prepared.framed.framing;
-    let raw: Vec<RgbImage> = outputs.iter().map(|o| to_rgb(o, side)).collect();
+    let raw: Vec<RgbImage> = outputs
+        .iter()
+        .map(|o| unit_chw_to_rgb(o, side, side))
+        .collect();
     let (prediction, probabilities) = if has_class_probabilities(engine) {
         let classes: Vec<RgbImage> = outputs.iter().map(|o| argmax_rgb(o, side)).collect();
         (
@@ -368,7 +349,7 @@ pub async fn uncertainty_raw(
             }
         }
         variances.push(var);
-        means.push(to_rgb(&mean, side));
+        means.push(unit_chw_to_rgb(&mean, side, side));
     }
     let variance = mapio::unframe_values(&prepared.framed.framing, &variances)?;
     let mean = mapio::unframe(&prepared.framed.framing, &means)?;
@@ -547,8 +528,13 @@ mod tests {
         unit[1] = f32::INFINITY;
         unit[2] = f32::NEG_INFINITY;
         unit[3] = -0.0;
-        let want = crate::model::imaging::unit_chw_to_rgb(&unit, side, side);
-        assert_eq!(to_rgb(&unit, side), want);
+        let want = unit_chw_to_rgb(&unit, side, side);
+        for (i, p) in want.pixels().enumerate() {
+            for c in 0..3 {
+                let v = unit[c * hw + i];
+                assert_eq!(p.0[c], (v * 255.0).round().clamp(0.0, 255.0) as u8, "{v}");
+            }
+        }
         let back = unit_pixels(&want);
         for (i, p) in want.pixels().enumerate() {
             for c in 0..3 {

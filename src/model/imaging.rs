@@ -72,16 +72,26 @@ pub fn denormalise_unit(x: &Tensor) -> Result<Tensor> {
         .clamp(0f32, 1f32)?)
 }
 
-/// Unit-range (C, H, W) values to an RGB8 image, rounding to nearest (the MAE demo truncates;
-/// rounding keeps a perfect prediction bit-exact).
+/// Unit-range (C, H, W) values to an RGB8 image, rounding half away from zero (the MAE demo
+/// truncates; rounding keeps a perfect prediction bit-exact). It runs on every answer's
+/// prediction, so it rounds without a `roundf` library call per value.
 pub fn unit_chw_to_rgb(data: &[f32], w: usize, h: usize) -> RgbImage {
-    let mut img = RgbImage::new(w as u32, h as u32);
-    for (i, p) in img.pixels_mut().enumerate() {
-        for c in 0..3 {
-            p.0[c] = (data[c * w * h + i] * 255.0).round().clamp(0.0, 255.0) as u8;
-        }
+    let hw = w * h;
+    let (r, rest) = data.split_at(hw);
+    let (g, b) = rest.split_at(hw);
+    let mut raw = Vec::with_capacity(3 * hw);
+    for ((&r, &g), &b) in r.iter().zip(g).zip(&b[..hw]) {
+        raw.extend_from_slice(&[unit_to_u8(r), unit_to_u8(g), unit_to_u8(b)]);
     }
-    img
+    RgbImage::from_raw(w as u32, h as u32, raw).expect("3 bytes per pixel of a w x h image")
+}
+
+/// `(v * 255).round().clamp(0, 255) as u8` by truncation: after the clamp `c - trunc(c)` is
+/// exact, so comparing it with 0.5 rounds ties away from zero as `round` does; NaN gives 0.
+fn unit_to_u8(v: f32) -> u8 {
+    let c = (v * 255.0).clamp(0.0, 255.0);
+    let t = c as u8;
+    t + u8::from(c - t as f32 >= 0.5)
 }
 
 #[cfg(test)]
