@@ -19,7 +19,7 @@ fn arg(args: &[String], name: &str) -> Option<String> {
         .and_then(|i| args.get(i + 1).cloned())
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+fn main() -> Result<(), BoxError> {
     let args: Vec<String> = std::env::args().collect();
     let runs: usize = arg(&args, "--runs")
         .map(|s| s.parse())
@@ -54,7 +54,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let model = Mae::load_dir(&dir, &Device::Cpu)?;
     let cfg = model.config().clone();
-    let l = cfg.num_patches();
     let file_mib = std::fs::metadata(dir.join("model.safetensors"))?.len() as f64 / MIB;
     println!(
         "model {} ({} M params, {file_mib:.1} MiB safetensors), threads {}, kernels {:?}",
@@ -68,10 +67,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .unwrap_or("candle ops"),
     );
     print_memory("after load", file_mib);
+    // Timed on a pool's own thread, as the engine's workers run their forwards: called from
+    // outside a pool, every parallel pass would first hand itself to a sleeping pool thread.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(rayon::current_num_threads())
+        .build()?;
+    pool.install(|| time_cases(&model, &batches, runs))?;
+    print_memory("at the end", file_mib);
+    if arg(&args, "--model").is_none() && arg(&args, "--write").is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    Ok(())
+}
+
+/// Times every (visible, batch) case and prints its row.
+fn time_cases(model: &Mae, batches: &[usize], runs: usize) -> Result<(), BoxError> {
+    let cfg = model.config();
+    let l = cfg.num_patches();
     println!("| visible | batch | median ms | min ms | max ms |");
     println!("|---|---|---|---|---|");
     for &visible in &[l, l / 4] {
-        for &b in &batches {
+        for &b in batches {
             let x = Tensor::randn(
                 0f32,
                 1f32,
@@ -106,12 +122,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
     }
-    print_memory("at the end", file_mib);
-    if arg(&args, "--model").is_none() && arg(&args, "--write").is_none() {
-        let _ = std::fs::remove_dir_all(&dir);
-    }
     Ok(())
 }
+
+type BoxError = Box<dyn std::error::Error + Send + Sync>;
 
 const MIB: f64 = 1024.0 * 1024.0;
 

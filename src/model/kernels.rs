@@ -16,9 +16,12 @@ use rayon::prelude::*;
 /// 197-token sequence splits into 4 tasks per head.
 const QUERY_BLOCK: usize = 64;
 
-/// Below this many multiply-adds a GEMM runs on one thread: rayon's fork-join costs more than
-/// the second core saves.
-const PARALLEL_MACS: usize = 1 << 20;
+/// Below this many multiply-adds a GEMM runs on one thread: waking a second thread and packing
+/// for it costs more than that thread saves. Measured on the default model at batch 1 (every
+/// GEMM 10-20 M multiply-adds, 0.1-0.3 ms): splitting them made the whole forward slower on 2
+/// threads than on 1 (9.2 against 7.0 ms at 196 visible), while at batch 8 the same GEMMs,
+/// eight times larger, gain from the split.
+const PARALLEL_MACS: usize = 1 << 25;
 
 fn parallelism(threads: usize, macs: usize) -> Parallelism {
     if threads > 1 && macs >= PARALLEL_MACS {
