@@ -89,9 +89,12 @@ start() {
   SERVER_PID=$!
   waitup "$port" || { echo "side_by_side: $side server did not come up:" >&2; tail "$OUT/$side.log" >&2; exit 1; }
   # One request each way first, so neither side's first-call costs land in a measurement.
-  for ep in "$INPAINT" "$UNCERTAINTY"; do
-    curl -sf -o /dev/null --data-binary "@$MAP" -H 'content-type: image/png' "http://127.0.0.1:$port$ep" \
-      || { echo "side_by_side: $side refused $ep" >&2; exit 1; }
+  # (`warm` is local: bash scoping is dynamic, and a loop variable named like the caller's
+  # endpoint once made every case measure the last warm-up endpoint instead of its own.)
+  local warm
+  for warm in "$INPAINT" "$UNCERTAINTY"; do
+    curl -sf -o /dev/null --data-binary "@$MAP" -H 'content-type: image/png' "http://127.0.0.1:$port$warm" \
+      || { echo "side_by_side: $side refused $warm" >&2; exit 1; }
   done
 }
 
@@ -104,7 +107,7 @@ measure() {
     [ "$case" = large ] && secs=$LARGE_SECS
     line=$(wrk -t1 -c"$c" -d"${secs}s" --timeout 60s -s "$PEER_DIR/post.lua" "http://127.0.0.1:$port$ep" 2>&1 | grep RESULT) \
       || { echo "side_by_side: wrk failed for $case $side c=$c" >&2; exit 1; }
-    echo "case=$case side=$side c=$c ${line#RESULT } rss_mib=$(rss "$SERVER_PID")" | tee -a "$RAW" >&2
+    echo "case=$case side=$side c=$c ${line#RESULT } rss_mib=$(rss "$SERVER_PID") endpoint=$ep" | tee -a "$RAW" >&2
   done
 }
 
