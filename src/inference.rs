@@ -18,6 +18,7 @@
 
 use crate::engine::{Engine, EngineError, JobResult};
 use crate::grid::ClassMap;
+use crate::labels::LabelRule;
 use crate::mapio::{self, EffectiveMask, MapIoError, Modality, Palette, Prepared};
 use crate::model::config::OutputKind;
 use crate::model::imaging::unit_chw_to_rgb;
@@ -82,8 +83,8 @@ pub struct Inpainted {
     pub prediction: RgbImage,
     /// Prediction with every known pixel pasted back bit-identically.
     pub composite: RgbImage,
-    /// Class-probability models only: P(occupied), P(free), P(outside) of every pixel in its
-    /// red, green and blue channel, as round(255 p). At observed pixels they are the model's
+    /// Class-probability models, when asked for: P(occupied), P(free), P(outside) of every
+    /// pixel in its red, green and blue channel, as round(255 p). At observed pixels they are the model's
     /// own reconstruction, not the observation.
     pub probabilities: Option<RgbImage>,
     pub timings: Timings,
@@ -116,21 +117,11 @@ fn frame_inputs(prepared: &Prepared) -> Vec<PredictInput> {
         .collect()
 }
 
-/// The colour of the largest of each pixel's three channels (the first of equals), as RGB8:
-/// the most likely class of a class-probability output.
-fn argmax_rgb(unit: &[f32], side: usize) -> RgbImage {
-    let hw = side * side;
-    let (r, rest) = unit.split_at(hw);
-    let (g, b) = rest.split_at(hw);
-    let mut raw = Vec::with_capacity(3 * hw);
-    for ((&r, &g), &b) in r.iter().zip(g).zip(&b[..hw]) {
-        raw.extend_from_slice(match (r >= g && r >= b, g >= b) {
-            (true, _) => &[255, 0, 0],
-            (false, true) => &[0, 255, 0],
-            (false, false) => &[0, 0, 255],
-        });
-    }
-    RgbImage::from_raw(side as u32, side as u32, raw).expect("3 bytes per pixel of a side^2 map")
+/// Each pixel's class under the served model's label rule, painted in its class colour. On
+/// class probabilities read as colours, nearest-colour labelling is the argmax, and a fitted
+/// rule (`labels.json`) shifts it, exactly as the evaluator scores it.
+fn class_colours(rule: LabelRule, unit: &[f32], side: usize) -> RgbImage {
+    rule.classify(&unit_chw_to_rgb(unit, side, side)).to_rgb()
 }
 
 /// Every frame's unit-range output, in frame order.
@@ -156,7 +147,13 @@ pub fn has_class_probabilities(engine: &Engine) -> bool {
 }
 
 /// Runs every frame of the map (as one job when it fits a batch, else one job per frame).
-pub async fn inpaint(engine: &Engine, prepared: &Prepared) -> Result<Inpainted, InferenceError> {
+/// `with_probabilities`: also reassemble the class-probability image (class models only), which
+/// costs an unframing and is sent only to who asks for it.
+pub async fn inpaint(
+    engine: &Engine,
+    prepared: &Prepared,
+    with_probabilities: bool,
+) -> Result<Inpainted, InferenceError> {
     let side = engine.predictor().image_size();
     let (outputs, timings) = frame_outputs(engine, prepared).await?;
     let framing = &prepared.framed.framing;
@@ -165,10 +162,13 @@ pub async fn inpaint(engine: &Engine, prepared: &Prepared) -> Result<Inpainted, 
         .map(|o| unit_chw_to_rgb(o, side, side))
         .collect();
     let (prediction, probabilities) = if has_class_probabilities(engine) {
-        let classes: Vec<RgbImage> = outputs.iter().map(|o| argmax_rgb(o, side)).collect();
+        let rule = engine.predictor().labels();
+        let classes: Vec<RgbImage> = raw.iter().map(|r| rule.classify(r).to_rgb()).collect();
         (
             mapio::unframe(framing, &classes)?,
-            Some(mapio::unframe(framing, &raw)?),
+            with_probabilities
+                .then(|| mapio::unframe(framing, &raw))
+                .transpose()?,
         )
     } else {
         (mapio::unframe(framing, &raw)?, None)
@@ -326,12 +326,25 @@ pub async fn uncertainty_raw(
         let samples: Vec<PredictInput> = (0..params.samples)
             .map(|_| base.with_noise(&normal, &mut rng))
             .collect();
+        // One job per worker, all queued at once: on an idle server the samples' forwards run
+        // side by side instead of one worker doing all n while the others wait; under load
+        // the jobs simply queue like any others.
+        let cfg = engine.config();
+        let jobs = cfg.workers.clamp(1, samples.len().max(1));
+        let per = samples.len().div_ceil(jobs).clamp(1, cfg.max_batch.max(1));
+        let answers = futures_util::future::try_join_all(
+            samples.chunks(per).map(|c| engine.submit(c.to_vec())),
+        )
+        .await?;
+        // The jobs ran at the same time: the wall time they took is the longest of each.
         let mut outputs = Vec::with_capacity(samples.len());
-        for chunk in samples.chunks(engine.config().max_batch.max(1)) {
-            let r = engine.submit(chunk.to_vec()).await?;
-            timings += Timings::from(&r);
+        let mut frame = Timings::default();
+        for r in answers {
+            frame.queue = frame.queue.max(r.queue_time);
+            frame.inference = frame.inference.max(r.inference_time);
             outputs.extend(r.outputs);
         }
+        timings += frame;
         let n = outputs.len() as f32;
         let mut mean = vec![0f32; 3 * hw];
         for o in &outputs {
@@ -383,7 +396,11 @@ async fn probability_uncertainty(
                 .collect()
         })
         .collect();
-    let classes: Vec<RgbImage> = outputs.iter().map(|o| argmax_rgb(o, side)).collect();
+    let rule = engine.predictor().labels();
+    let classes: Vec<RgbImage> = outputs
+        .iter()
+        .map(|o| class_colours(rule, o, side))
+        .collect();
     let framing = &prepared.framed.framing;
     let variance = mapio::unframe_values(framing, &values)?;
     let prediction = mapio::unframe(framing, &classes)?;
@@ -395,17 +412,31 @@ async fn probability_uncertainty(
     })
 }
 
-/// A clear refusal when a method needs class probabilities the served model does not give.
-pub fn check_method(engine: &Engine, method: UncertaintyMethod) -> Result<(), InferenceError> {
-    if method.needs_class_probabilities() && !has_class_probabilities(engine) {
-        return Err(InferenceError::Params(format!(
-            "uncertainty method `{}` needs a model that outputs class probabilities; the served \
-             model `{}` paints RGB, so use `noise_variance`",
-            method.name(),
-            engine.predictor().id()
-        )));
+/// A clear refusal when `what` needs class probabilities the served model does not give: the
+/// one check behind `?probabilities=true`, `output=probabilities` and the one-forward
+/// uncertainty methods, so each names the same reason.
+pub fn require_class_probabilities(engine: &Engine, what: &str) -> Result<(), InferenceError> {
+    if has_class_probabilities(engine) {
+        return Ok(());
     }
-    Ok(())
+    Err(InferenceError::Params(format!(
+        "{what} needs a model that outputs class probabilities; the served model `{}` paints RGB",
+        engine.predictor().id()
+    )))
+}
+
+/// [`require_class_probabilities`] for the methods that read them.
+pub fn check_method(engine: &Engine, method: UncertaintyMethod) -> Result<(), InferenceError> {
+    if !method.needs_class_probabilities() {
+        return Ok(());
+    }
+    require_class_probabilities(
+        engine,
+        &format!(
+            "uncertainty method `{}` (use `noise_variance` with this model)",
+            method.name()
+        ),
+    )
 }
 
 /// Which variance a planning prediction also needs.
@@ -461,7 +492,7 @@ pub async fn predict_classes(
     if let Some(Spread::Unobserved(p) | Spread::Everywhere(p)) = &spread {
         p.validate()?;
     }
-    let out = inpaint(engine, prepared).await?;
+    let out = inpaint(engine, prepared, false).await?;
     let mut timings = out.timings;
     let variance = match spread {
         None => None,
@@ -552,9 +583,25 @@ mod tests {
             0.2, 0.8, 0.2, 0.4, // green
             0.1, 0.1, 0.6, 0.2, // blue
         ];
-        let img = argmax_rgb(&unit, side);
-        let px: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
-        assert_eq!(px, vec![[255, 0, 0], [0, 255, 0], [0, 0, 255], [255, 0, 0]]);
+        let px = |rule| -> Vec<[u8; 3]> {
+            class_colours(rule, &unit, side)
+                .pixels()
+                .map(|p| p.0)
+                .collect()
+        };
+        // Nearest colour is the argmax; a tie goes to the first class (free).
+        assert_eq!(
+            px(LabelRule::NEAREST),
+            vec![[255, 0, 0], [0, 255, 0], [0, 0, 255], [0, 255, 0]]
+        );
+        // A wall bias of 0.3 is 0.15 of probability: the tie and nothing else turns occupied.
+        let walls = LabelRule {
+            bias: [0.0, 0.3, 0.0],
+        };
+        assert_eq!(
+            px(walls),
+            vec![[255, 0, 0], [0, 255, 0], [0, 0, 255], [255, 0, 0]]
+        );
         let e = |p| UncertaintyMethod::Entropy.of_probabilities(p).unwrap();
         let m = |p| UncertaintyMethod::OneMinusMax.of_probabilities(p).unwrap();
         assert!(e([1.0, 0.0, 0.0]).abs() < 1e-6);

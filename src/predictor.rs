@@ -137,12 +137,11 @@ impl MapPredictor for MaePredictor {
         true
     }
     fn labels(&self) -> LabelRule {
-        // Probabilities are labelled by their largest channel, which nearest-colour labelling
-        // is: no fitted offsets apply to them.
-        match self.output_kind() {
-            OutputKind::ClassLogits => LabelRule::NEAREST,
-            OutputKind::RgbRegression => self.labels,
-        }
+        // Both outputs go through the fitted rule. On probabilities read as colours (each class
+        // in its colour's channel) nearest-colour labelling is the argmax, and a bias b_c is
+        // the decision rule argmax(2 p_c + b_c): the calibrated probabilities stay as they are,
+        // and only where thin walls win a pixel is tuned for the masked mIoU.
+        self.labels
     }
     fn output_kind(&self) -> OutputKind {
         self.model.config().output
@@ -365,7 +364,7 @@ mod tests {
     }
 
     #[test]
-    fn class_logit_models_answer_probabilities_labelled_by_their_largest_channel() {
+    fn class_logit_models_answer_probabilities_and_keep_their_fitted_rule() {
         use crate::model::{weights, MaeConfig};
         let mut cfg = MaeConfig::tiny_test();
         cfg.output = OutputKind::ClassLogits;
@@ -376,8 +375,10 @@ mod tests {
             bias: [0.0, -0.3, 0.1],
         };
         let p = MaePredictor::new(mae, "t").with_labels(fitted);
-        assert_eq!(p.output_kind(), OutputKind::ClassLogits);
-        assert_eq!(p.labels(), LabelRule::NEAREST);
+        assert_eq!(
+            (p.output_kind(), p.labels()),
+            (OutputKind::ClassLogits, fitted)
+        );
         let size = cfg.image_size;
         let hw = size * size;
         let input = PredictInput {

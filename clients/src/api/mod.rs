@@ -41,6 +41,10 @@ pub const DEFAULT_BASE_URL: &str = "http://127.0.0.1:8080";
 /// server's 504 (an answer) arrives before the client gives up (no answer).
 pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(60);
 
+/// How long an idle pooled connection is kept: half the server's default header-read timeout,
+/// after which the server closes it.
+pub const POOL_IDLE_TIMEOUT: Duration = Duration::from_secs(5);
+
 /// Refuses every target but this machine: these clients exist to benchmark and evaluate a local
 /// service, and load must never be pointed at somebody else's host by a typo.
 pub fn require_loopback(url: &Url) -> Result<(), ClientError> {
@@ -140,6 +144,11 @@ impl MapmaeClient {
         let http = reqwest::Client::builder()
             .timeout(timeout)
             .connect_timeout(Duration::from_secs(10))
+            // The server closes a keep-alive connection that sits idle past its header-read
+            // timeout (10 s by default); a pooled connection reused right then fails with
+            // "error sending request". Dropping idle connections well before that avoids the
+            // race (it lost 2 of 66,056 requests in a 10-minute soak).
+            .pool_idle_timeout(POOL_IDLE_TIMEOUT)
             .tcp_nodelay(true)
             .no_proxy()
             .build()

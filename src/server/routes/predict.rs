@@ -105,15 +105,11 @@ pub async fn inpaint(
         } else {
             out_q.probabilities.unwrap_or(false)
         };
-        if wants_probabilities && !inference::has_class_probabilities(&s.engine) {
-            return Err(ApiError::Validation(format!(
-                "class probabilities need a model that outputs them; the served model `{}` \
-                 paints RGB",
-                s.model.id
-            )));
+        if wants_probabilities {
+            inference::require_class_probabilities(&s.engine, "a probabilities image")?;
         }
         let loaded = req.prepare(&s.limits, is_bare.then_some(&body.bytes[..]), &req.mask())?;
-        let out = inference::inpaint(&s.engine, &loaded.prepared).await?;
+        let out = inference::inpaint(&s.engine, &loaded.prepared, wants_probabilities).await?;
         let decoded = &loaded.map.decoded;
         // A bare answer that is not the label image does not pay for labelling.
         let labels = if is_bare && output != InpaintOutput::Labels {
@@ -155,10 +151,7 @@ pub async fn inpaint(
             height: out.composite.height() as usize,
             composite_png: base64_png(&out.composite)?,
             prediction_png: base64_png(&out.prediction)?,
-            probabilities_png: match (&out.probabilities, wants_probabilities) {
-                (Some(p), true) => Some(base64_png(p)?),
-                _ => None,
-            },
+            probabilities_png: out.probabilities.as_ref().map(base64_png).transpose()?,
             labels_png: labels.as_ref().map(base64_png).transpose()?,
             palette: decoded
                 .palette
