@@ -84,8 +84,8 @@ pub struct Inpainted {
     /// Prediction with every known pixel pasted back bit-identically.
     pub composite: RgbImage,
     /// Class-probability models, when asked for: P(occupied), P(free), P(outside) of every
-    /// pixel in its red, green and blue channel, as round(255 p). At observed pixels they are the model's
-    /// own reconstruction, not the observation.
+    /// pixel in its red, green and blue channel, as round(255 p). At observed pixels they are
+    /// the model's own reconstruction, not the observation.
     pub probabilities: Option<RgbImage>,
     pub timings: Timings,
 }
@@ -117,11 +117,12 @@ fn frame_inputs(prepared: &Prepared) -> Vec<PredictInput> {
         .collect()
 }
 
-/// Each pixel's class under the served model's label rule, painted in its class colour. On
-/// class probabilities read as colours, nearest-colour labelling is the argmax, and a fitted
-/// rule (`labels.json`) shifts it, exactly as the evaluator scores it.
-fn class_colours(rule: LabelRule, unit: &[f32], side: usize) -> RgbImage {
-    rule.classify(&unit_chw_to_rgb(unit, side, side)).to_rgb()
+/// Each pixel's class under the served model's label rule, painted in its class colour, from
+/// the output as RGB8 (`unit_chw_to_rgb`). On class probabilities read as colours,
+/// nearest-colour labelling is the argmax, and a fitted rule (`labels.json`) shifts it, exactly
+/// as the evaluator scores it.
+fn class_colours(rule: LabelRule, painted: &RgbImage) -> RgbImage {
+    rule.classify(painted).to_rgb()
 }
 
 /// Every frame's unit-range output, in frame order.
@@ -163,7 +164,7 @@ pub async fn inpaint(
         .collect();
     let (prediction, probabilities) = if has_class_probabilities(engine) {
         let rule = engine.predictor().labels();
-        let classes: Vec<RgbImage> = raw.iter().map(|r| rule.classify(r).to_rgb()).collect();
+        let classes: Vec<RgbImage> = raw.iter().map(|r| class_colours(rule, r)).collect();
         (
             mapio::unframe(framing, &classes)?,
             with_probabilities
@@ -399,7 +400,7 @@ async fn probability_uncertainty(
     let rule = engine.predictor().labels();
     let classes: Vec<RgbImage> = outputs
         .iter()
-        .map(|o| class_colours(rule, o, side))
+        .map(|o| class_colours(rule, &unit_chw_to_rgb(o, side, side)))
         .collect();
     let framing = &prepared.framed.framing;
     let variance = mapio::unframe_values(framing, &values)?;
@@ -584,7 +585,7 @@ mod tests {
             0.1, 0.1, 0.6, 0.2, // blue
         ];
         let px = |rule| -> Vec<[u8; 3]> {
-            class_colours(rule, &unit, side)
+            class_colours(rule, &unit_chw_to_rgb(&unit, side, side))
                 .pixels()
                 .map(|p| p.0)
                 .collect()

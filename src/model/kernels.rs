@@ -19,7 +19,7 @@ const QUERY_BLOCK: usize = 64;
 /// Below this many multiply-adds a GEMM runs on one thread: waking a second thread and packing
 /// for it costs more than that thread saves. Measured on the default model at batch 1 (every
 /// GEMM 10-20 M multiply-adds, 0.1-0.3 ms): splitting them made the whole forward slower on 2
-/// threads than on 1 (9.2 against 7.0 ms at 196 visible), while at batch 8 the same GEMMs,
+/// threads than on 1 (9.2 against 7.0 ms at 196 visible, on a 2-core AVX-512 Xeon), while at batch 8 the same GEMMs,
 /// eight times larger, gain from the split.
 const PARALLEL_MACS: usize = 1 << 25;
 

@@ -450,8 +450,9 @@ pub async fn serve(
         tokio::select! {
             accepted = listener.accept() => match accepted {
                 Ok((stream, _)) => {
-                    // Answers leave as soon as they are written: with Nagle's algorithm on, the
-                    // last segment of a PNG waits for the client's delayed ACK.
+                    // Answers leave as soon as they are written: under Nagle's algorithm a
+                    // reply's short last segment may wait for the ACK of the one before it.
+                    // (On loopback here it made no measurable difference either way.)
                     if let Err(e) = stream.set_nodelay(true) {
                         tracing::debug!(error = %e, "could not set TCP_NODELAY");
                     }
