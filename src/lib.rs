@@ -9,6 +9,7 @@ pub mod inference;
 pub mod labels;
 pub mod mapio;
 pub mod model;
+pub mod nearest;
 pub mod planning;
 pub mod predictor;
 pub mod server;

@@ -9,6 +9,7 @@ use crate::grid::Class;
 use crate::labels::LabelRule;
 use crate::model::config::OutputKind;
 use crate::model::{imaging, Mae, ModelError};
+use crate::nearest::{self, nearest_known};
 use candle_core::Tensor;
 
 /// One map to complete.
@@ -175,6 +176,19 @@ impl MapPredictor for MaePredictor {
         let cfg = self.model.config();
         let img = imaging::unpatchify(&logits, cfg.patch_size, cfg.grid(), 3)?;
         let img = match cfg.output {
+            OutputKind::ClassLogits if cfg.nearest_prior != 0.0 => {
+                let mut prior = Vec::with_capacity(batch.len() * 3 * hw);
+                for item in batch {
+                    prior.extend(nearest::prior_logits(
+                        &item.known,
+                        size,
+                        cfg.nearest_prior,
+                        |j| nearest::slot(label_at(item, size, j)),
+                    ));
+                }
+                let prior = Tensor::from_vec(prior, img.dims(), dev)?;
+                candle_nn::ops::softmax(&(img + prior)?, 1)?
+            }
             OutputKind::ClassLogits => candle_nn::ops::softmax(&img, 1)?,
             OutputKind::RgbRegression => imaging::denormalise_unit(&img)?,
         };
@@ -261,107 +275,9 @@ fn fill_with(item: &PredictInput, size: usize, class_of: impl Fn(usize) -> Class
     out
 }
 
-/// For each pixel, the index of the nearest known pixel (exact Euclidean distance transform,
-/// Felzenszwalb-Huttenlocher, two 1-D passes), or None when nothing is known.
-fn nearest_known(known: &[bool], size: usize) -> Vec<Option<usize>> {
-    const INF: i64 = i64::MAX / 4;
-    // Pass 1: per column, nearest known row.
-    let mut col_near = vec![INF; size * size]; // row index of nearest known in the column
-    for x in 0..size {
-        let mut last = INF;
-        for y in 0..size {
-            if known[y * size + x] {
-                last = y as i64;
-            }
-            col_near[y * size + x] = last;
-        }
-        let mut next = INF;
-        for y in (0..size).rev() {
-            if known[y * size + x] {
-                next = y as i64;
-            }
-            let yy = y as i64;
-            let cur = col_near[y * size + x];
-            let pick = if cur == INF || (next != INF && (next - yy).abs() < (yy - cur).abs()) {
-                next
-            } else {
-                cur
-            };
-            col_near[y * size + x] = pick;
-        }
-    }
-    // Pass 2: per row, lower envelope of parabolas f(x') + (x - x')^2.
-    let mut out = vec![None; size * size];
-    let mut v = vec![0usize; size];
-    let mut z = vec![0f64; size + 1];
-    for y in 0..size {
-        let f = |x: usize| -> i64 {
-            let r = col_near[y * size + x];
-            if r == INF {
-                INF
-            } else {
-                let d = r - y as i64;
-                d * d
-            }
-        };
-        let sites: Vec<usize> = (0..size).filter(|&x| f(x) < INF).collect();
-        if sites.is_empty() {
-            continue;
-        }
-        let mut k = 0usize;
-        v[0] = sites[0];
-        z[0] = f64::NEG_INFINITY;
-        z[1] = f64::INFINITY;
-        for &q in &sites[1..] {
-            loop {
-                let p = v[k];
-                let s = ((f(q) + (q * q) as i64) - (f(p) + (p * p) as i64)) as f64
-                    / (2.0 * (q as f64 - p as f64));
-                if s <= z[k] && k > 0 {
-                    k -= 1;
-                    continue;
-                }
-                if s <= z[k] {
-                    // k == 0 and the new parabola dominates from the left edge.
-                    v[0] = q;
-                    z[1] = f64::INFINITY;
-                    break;
-                }
-                k += 1;
-                v[k] = q;
-                z[k] = s;
-                z[k + 1] = f64::INFINITY;
-                break;
-            }
-        }
-        let mut k = 0usize;
-        for x in 0..size {
-            while z[k + 1] < x as f64 {
-                k += 1;
-            }
-            let sx = v[k];
-            let sy = col_near[y * size + sx] as usize;
-            out[y * size + x] = Some(sy * size + sx);
-        }
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn brute(known: &[bool], size: usize, i: usize) -> i64 {
-        let (x, y) = ((i % size) as i64, (i / size) as i64);
-        (0..size * size)
-            .filter(|&j| known[j])
-            .map(|j| {
-                let (a, b) = ((j % size) as i64, (j / size) as i64);
-                (a - x) * (a - x) + (b - y) * (b - y)
-            })
-            .min()
-            .unwrap()
-    }
 
     #[test]
     fn class_logit_models_answer_probabilities_and_keep_their_fitted_rule() {
@@ -398,6 +314,39 @@ mod tests {
             spread > 1e-4,
             "random logits should not give a uniform answer"
         );
+        // With a strong nearest-known prior the answer is the nearest fill wherever the
+        // random logits are small against it.
+        let mut strong = cfg.clone();
+        strong.nearest_prior = 50.0;
+        let dir = tempfile::tempdir().unwrap();
+        weights::write_random_checkpoint(dir.path(), &strong, 3).unwrap();
+        let mae = Mae::load_dir(dir.path(), &candle_core::Device::Cpu).unwrap();
+        // Column 0 observed occupied (red), the last column observed outside (blue).
+        let mut pixels = vec![0f32; 3 * hw];
+        for y in 0..size {
+            pixels[y * size] = 1.0;
+            pixels[2 * hw + y * size + size - 1] = 1.0;
+        }
+        let input = PredictInput {
+            pixels,
+            visible: vec![0],
+            known: (0..hw)
+                .map(|i| i % size == 0 || i % size == size - 1)
+                .collect(),
+        };
+        let out = MaePredictor::new(mae, "t")
+            .predict(&[input])
+            .unwrap()
+            .remove(0);
+        for i in 0..hw {
+            let x = i % size;
+            let want = if x < size / 2 { 0 } else { 2 };
+            assert!(
+                out[want * hw + i] > 0.99,
+                "pixel {i}: {}",
+                out[want * hw + i]
+            );
+        }
         let rgb = MaeConfig::tiny_test();
         let dir = tempfile::tempdir().unwrap();
         weights::write_random_checkpoint(dir.path(), &rgb, 3).unwrap();
@@ -407,29 +356,6 @@ mod tests {
             (p.output_kind(), p.labels()),
             (OutputKind::RgbRegression, fitted)
         );
-    }
-
-    #[test]
-    fn nearest_known_is_an_exact_distance_transform() {
-        use rand::{Rng, SeedableRng};
-        let size = 23;
-        for seed in 0..20 {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            let p = 0.02 + 0.1 * (seed as f64 / 20.0);
-            let known: Vec<bool> = (0..size * size).map(|_| rng.random_bool(p)).collect();
-            if !known.iter().any(|&k| k) {
-                continue;
-            }
-            let near = nearest_known(&known, size);
-            for (i, n) in near.iter().enumerate() {
-                let j = n.expect("some pixel is known");
-                assert!(known[j]);
-                let (x, y) = ((i % size) as i64, (i / size) as i64);
-                let (a, b) = ((j % size) as i64, (j / size) as i64);
-                let d = (a - x) * (a - x) + (b - y) * (b - y);
-                assert_eq!(d, brute(&known, size, i), "seed {seed} pixel {i}");
-            }
-        }
     }
 
     #[test]

@@ -56,6 +56,21 @@ pub struct MaeConfig {
         skip_serializing_if = "OutputKind::is_rgb_regression"
     )]
     pub output: OutputKind,
+    /// Logit added to the class of the nearest observed pixel before the softmax (class-logit
+    /// models only; 0: none). With it the decoder learns corrections to the nearest-known fill
+    /// rather than a whole map: a fresh model already scores as the fill does, and thin walls
+    /// that cross into the hidden area are continued unless the model has a reason not to.
+    /// Not a Hugging Face field: `transformers` loads the file and returns the raw logits.
+    #[serde(
+        default,
+        rename = "mapmae_nearest_prior",
+        skip_serializing_if = "is_zero"
+    )]
+    pub nearest_prior: f32,
+}
+
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
 }
 
 /// What the three channel slots of each output pixel mean.
@@ -111,6 +126,7 @@ impl MaeConfig {
             norm_pix_loss: false,
             mask_ratio: 0.75,
             output: OutputKind::RgbRegression,
+            nearest_prior: 0.0,
         }
     }
 
@@ -253,6 +269,15 @@ impl MaeConfig {
                     .into(),
             );
         }
+        if !(self.nearest_prior.is_finite() && self.nearest_prior >= 0.0) {
+            return Err("mapmae_nearest_prior must be a finite number >= 0".into());
+        }
+        if self.nearest_prior != 0.0 && !self.output.is_class_logits() {
+            return Err(
+                "mapmae_nearest_prior is a logit offset: it needs mapmae_output `class_logits`"
+                    .into(),
+            );
+        }
         Ok(())
     }
 
@@ -346,6 +371,18 @@ mod tests {
         assert!(back.validate().is_ok());
         let bad = text.replace("class_logits", "probabilities");
         assert!(serde_json::from_str::<MaeConfig>(&bad).is_err());
+        assert!(!text.contains("mapmae_nearest_prior"), "{text}");
+        c.nearest_prior = 2.0;
+        let text = serde_json::to_string(&c).unwrap();
+        assert!(text.contains(r#""mapmae_nearest_prior":2.0"#), "{text}");
+        let back: MaeConfig = serde_json::from_str(&text).unwrap();
+        assert_eq!((back.nearest_prior, back.validate()), (2.0, Ok(())));
+        let mut neg = back.clone();
+        neg.nearest_prior = -1.0;
+        assert!(neg.validate().unwrap_err().contains("nearest_prior"));
+        let mut rgb = back.clone();
+        rgb.output = OutputKind::RgbRegression;
+        assert!(rgb.validate().unwrap_err().contains("class_logits"));
         c.num_channels = 1;
         assert!(c.validate().unwrap_err().contains("class_logits"));
     }

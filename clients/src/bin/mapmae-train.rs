@@ -98,6 +98,11 @@ struct Args {
     /// Read the decoder's outputs as RGB or as class logits.
     #[arg(long, value_enum, default_value = "rgb")]
     output: Output,
+    /// Logit added to the class of the nearest visible pixel before the softmax (class-logit
+    /// models; written to config.json, and the server adds it too): the model learns where the
+    /// nearest-known fill is wrong instead of a whole map. Default: the preset's or --init's.
+    #[arg(long)]
+    nearest_prior: Option<f32>,
     /// Cross-entropy weights of occupied, free, outside (class-logit models).
     #[arg(long, value_delimiter = ',', default_value = "1,1,1")]
     class_weights: Vec<f32>,
@@ -275,6 +280,9 @@ fn config(args: &Args) -> Result<TrainConfig> {
         Output::Rgb => OutputKind::RgbRegression,
         Output::ClassLogits => OutputKind::ClassLogits,
     };
+    if let Some(w) = args.nearest_prior {
+        model.nearest_prior = w;
+    }
     let mut cfg = TrainConfig::new(model, args.steps, args.seed);
     match args.class_weights.as_slice() {
         [o, f, u] => cfg.class_weights = [*o, *f, *u],

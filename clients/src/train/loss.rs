@@ -4,6 +4,7 @@
 use candle_core::{DType, Tensor, D};
 use mapmae::model::imaging::patchify;
 use mapmae::model::MaeConfig;
+use mapmae::nearest;
 
 use super::error::{Result, TrainError};
 
@@ -107,6 +108,45 @@ pub fn class_loss(
     let pixel_w = pixel_w.broadcast_mul(&mask.unsqueeze(2)?)?;
     let den = pixel_w.sum_all()?;
     Ok((nll * pixel_w)?.sum_all()?.broadcast_div(&den)?)
+}
+
+/// The nearest-known prior of a batch ([`MaeConfig::nearest_prior`]) in the logits' patch
+/// layout (B, L, p*p*3), or None when the model has none. The known pixels are those of the
+/// visible patches and a pixel's class is the slot where its normalised colour is positive, so
+/// the trainer adds exactly what the predictor adds at inference.
+pub fn nearest_prior(
+    cfg: &MaeConfig,
+    pixel_values: &Tensor,
+    visible: &[Vec<usize>],
+) -> Result<Option<Tensor>> {
+    if cfg.nearest_prior == 0.0 {
+        return Ok(None);
+    }
+    let (b, _, h, w) = pixel_values.dims4()?;
+    if b != visible.len() || h != w || h != cfg.image_size {
+        return Err(TrainError::Invalid(format!(
+            "prior of {} visible sets over pixels {:?}",
+            visible.len(),
+            pixel_values.dims()
+        )));
+    }
+    let (p, grid, hw) = (cfg.patch_size, cfg.grid(), h * w);
+    let values = pixel_values.flatten_all()?.to_vec1::<f32>()?;
+    let mut out = Vec::with_capacity(b * 3 * hw);
+    for (px, set) in values.chunks(3 * hw).zip(visible) {
+        let mut known = vec![false; hw];
+        for &j in set.iter().filter(|&&j| j < grid * grid) {
+            let (r, c) = (j / grid, j % grid);
+            for y in r * p..(r + 1) * p {
+                known[y * w + c * p..y * w + (c + 1) * p].fill(true);
+            }
+        }
+        out.extend(nearest::prior_logits(&known, h, cfg.nearest_prior, |j| {
+            (0..3).find(|&s| px[s * hw + j] > 0.0).unwrap_or(1)
+        }));
+    }
+    let prior = Tensor::from_vec(out, (b, 3, h, w), pixel_values.device())?;
+    Ok(Some(patchify(&prior, p)?))
 }
 
 /// 1 for each masked patch, 0 for each visible one, (B, L); an error when nothing is masked.
@@ -234,6 +274,43 @@ mod tests {
             .unwrap();
         assert!((only_free - nll_free).abs() < 1e-5, "{only_free}");
         assert!(class_loss(&cfg, &x, &logits, &visible, [0.0, 1.0, 1.0]).is_err());
+    }
+
+    #[test]
+    fn the_nearest_prior_favours_the_visible_class_next_door() {
+        let mut cfg = MaeConfig::tiny_test();
+        let (s, l, pd) = (cfg.image_size, cfg.num_patches(), cfg.patch_dim());
+        // Left half free, right half occupied; patch 0 (free) and patch 3 (occupied) visible.
+        let slots: Vec<usize> = (0..s * s)
+            .map(|i| if i % s < s / 2 { 1 } else { 0 })
+            .collect();
+        let x = normalised(&cfg, &slots);
+        let visible = vec![vec![0, 3]];
+        assert!(nearest_prior(&cfg, &x, &visible).unwrap().is_none());
+        cfg.output = mapmae::model::config::OutputKind::ClassLogits;
+        cfg.nearest_prior = 2.0;
+        let prior = nearest_prior(&cfg, &x, &visible).unwrap().unwrap();
+        assert_eq!(prior.dims(), &[1, l, pd]);
+        let v = prior.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        // Patch 4 (row 1, column 0) sits under the free patch: every pixel's prior is on free.
+        // Patch 7 (row 1, column 3) under the occupied one: on occupied.
+        for (patch, slot) in [(4usize, 1usize), (7, 0)] {
+            for k in 0..pd / 3 {
+                let px = &v[patch * pd + 3 * k..patch * pd + 3 * k + 3];
+                let mut want = [0f32; 3];
+                want[slot] = 2.0;
+                assert_eq!(px, want, "patch {patch} pixel {k}");
+            }
+        }
+        // Added to flat logits, a prior that matches these targets lowers the loss.
+        let flat = Tensor::zeros((1, l, pd), DType::F32, &Device::Cpu).unwrap();
+        let loss_of = |z: &Tensor| -> f32 {
+            class_loss(&cfg, &x, z, &visible, [1.0; 3])
+                .unwrap()
+                .to_scalar()
+                .unwrap()
+        };
+        assert!(loss_of(&(flat.clone() + prior).unwrap()) < loss_of(&flat) - 0.5);
     }
 
     #[test]

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use super::data::{normalised_chw, TrainData};
 use super::error::{Result, TrainError};
-use super::loss::{class_loss, loss, loss_weighted, occupied_weights};
+use super::loss::{class_loss, loss, loss_weighted, nearest_prior, occupied_weights};
 use super::masks::MaskMix;
 use super::optim::{AdamW, AdamWConfig};
 use super::params;
@@ -372,7 +372,12 @@ impl Trainer {
         visible: &[Vec<usize>],
     ) -> Result<Tensor> {
         if model.config().output.is_class_logits() {
-            return class_loss(model.config(), x, logits, visible, self.cfg.class_weights);
+            let cfg = model.config();
+            let logits = match nearest_prior(cfg, x, visible)? {
+                Some(prior) => (logits + prior)?,
+                None => logits.clone(),
+            };
+            return class_loss(cfg, x, &logits, visible, self.cfg.class_weights);
         }
         if self.cfg.occupied_weight == 1.0 {
             return loss(model.config(), x, logits, visible);

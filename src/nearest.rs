@@ -1,0 +1,195 @@
+//! Nearest-known fill: every unknown pixel takes the class of the closest observed one. It is
+//! both the `nearest` baseline and the prior that class models add to their logits (a
+//! `mapmae_nearest_prior` in config.json), so the model learns only where the fill is wrong and
+//! starts from the baseline instead of from a blank map.
+
+use crate::grid::Class;
+
+/// For each pixel, the index of the nearest known pixel (exact Euclidean distance transform,
+/// Felzenszwalb-Huttenlocher, two 1-D passes), or None when nothing is known.
+pub fn nearest_known(known: &[bool], size: usize) -> Vec<Option<usize>> {
+    const INF: i64 = i64::MAX / 4;
+    // Pass 1: per column, nearest known row.
+    let mut col_near = vec![INF; size * size]; // row index of nearest known in the column
+    for x in 0..size {
+        let mut last = INF;
+        for y in 0..size {
+            if known[y * size + x] {
+                last = y as i64;
+            }
+            col_near[y * size + x] = last;
+        }
+        let mut next = INF;
+        for y in (0..size).rev() {
+            if known[y * size + x] {
+                next = y as i64;
+            }
+            let yy = y as i64;
+            let cur = col_near[y * size + x];
+            let pick = if cur == INF || (next != INF && (next - yy).abs() < (yy - cur).abs()) {
+                next
+            } else {
+                cur
+            };
+            col_near[y * size + x] = pick;
+        }
+    }
+    // Pass 2: per row, lower envelope of parabolas f(x') + (x - x')^2.
+    let mut out = vec![None; size * size];
+    let mut v = vec![0usize; size];
+    let mut z = vec![0f64; size + 1];
+    for y in 0..size {
+        let f = |x: usize| -> i64 {
+            let r = col_near[y * size + x];
+            if r == INF {
+                INF
+            } else {
+                let d = r - y as i64;
+                d * d
+            }
+        };
+        let sites: Vec<usize> = (0..size).filter(|&x| f(x) < INF).collect();
+        if sites.is_empty() {
+            continue;
+        }
+        let mut k = 0usize;
+        v[0] = sites[0];
+        z[0] = f64::NEG_INFINITY;
+        z[1] = f64::INFINITY;
+        for &q in &sites[1..] {
+            loop {
+                let p = v[k];
+                let s = ((f(q) + (q * q) as i64) - (f(p) + (p * p) as i64)) as f64
+                    / (2.0 * (q as f64 - p as f64));
+                if s <= z[k] && k > 0 {
+                    k -= 1;
+                    continue;
+                }
+                if s <= z[k] {
+                    // k == 0 and the new parabola dominates from the left edge.
+                    v[0] = q;
+                    z[1] = f64::INFINITY;
+                    break;
+                }
+                k += 1;
+                v[k] = q;
+                z[k] = s;
+                z[k + 1] = f64::INFINITY;
+                break;
+            }
+        }
+        let mut k = 0usize;
+        for x in 0..size {
+            while z[k + 1] < x as f64 {
+                k += 1;
+            }
+            let sx = v[k];
+            let sy = col_near[y * size + sx] as usize;
+            out[y * size + x] = Some(sy * size + sx);
+        }
+    }
+    out
+}
+
+/// Slot of each class in the channel order of the class logits (the colour's channel).
+pub fn slot(class: Class) -> usize {
+    match class {
+        Class::Occupied => 0,
+        Class::Free => 1,
+        Class::Outside => 2,
+    }
+}
+
+/// The logit offsets of the nearest-known prior, (3, size, size) channel-major: `weight` in the
+/// slot of the nearest known pixel's class, 0 elsewhere. `slot_of(j)` is the class slot of
+/// known pixel j. With nothing known the prior is flat (all zeros), so the model alone decides.
+pub fn prior_logits(
+    known: &[bool],
+    size: usize,
+    weight: f32,
+    slot_of: impl Fn(usize) -> usize,
+) -> Vec<f32> {
+    let hw = size * size;
+    let mut out = vec![0f32; 3 * hw];
+    if weight == 0.0 {
+        return out;
+    }
+    for (i, near) in nearest_known(known, size).into_iter().enumerate() {
+        if let Some(j) = near {
+            out[slot_of(j).min(2) * hw + i] = weight;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brute(known: &[bool], size: usize, i: usize) -> i64 {
+        let (x, y) = ((i % size) as i64, (i / size) as i64);
+        (0..size * size)
+            .filter(|&j| known[j])
+            .map(|j| {
+                let (a, b) = ((j % size) as i64, (j / size) as i64);
+                (a - x) * (a - x) + (b - y) * (b - y)
+            })
+            .min()
+            .unwrap()
+    }
+
+    #[test]
+    fn nearest_known_is_an_exact_distance_transform() {
+        use rand::{Rng, SeedableRng};
+        let size = 23;
+        for seed in 0..20 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let p = 0.02 + 0.1 * (seed as f64 / 20.0);
+            let known: Vec<bool> = (0..size * size).map(|_| rng.random_bool(p)).collect();
+            if !known.iter().any(|&k| k) {
+                continue;
+            }
+            let near = nearest_known(&known, size);
+            for (i, n) in near.iter().enumerate() {
+                let j = n.expect("some pixel is known");
+                assert!(known[j]);
+                let (x, y) = ((i % size) as i64, (i / size) as i64);
+                let (a, b) = ((j % size) as i64, (j / size) as i64);
+                let d = (a - x) * (a - x) + (b - y) * (b - y);
+                assert_eq!(d, brute(&known, size, i), "seed {seed} pixel {i}");
+            }
+        }
+    }
+
+    #[test]
+    fn prior_puts_the_weight_on_the_nearest_known_class() {
+        let size = 6usize;
+        // Column 0 known occupied, column 5 known outside, the rest unknown.
+        let known: Vec<bool> = (0..size * size)
+            .map(|i| i.is_multiple_of(size) || i % size == 5)
+            .collect();
+        let slot_of = |j: usize| if j.is_multiple_of(size) { 0 } else { 2 };
+        let p = prior_logits(&known, size, 2.5, slot_of);
+        let hw = size * size;
+        for i in 0..hw {
+            let x = i % size;
+            let want = if x <= 2 { 0 } else { 2 };
+            for s in 0..3 {
+                let v = if s == want { 2.5 } else { 0.0 };
+                assert_eq!(p[s * hw + i], v, "pixel {i} slot {s}");
+            }
+        }
+        assert!(prior_logits(&known, size, 0.0, slot_of)
+            .iter()
+            .all(|&v| v == 0.0));
+        let none = vec![false; hw];
+        assert!(prior_logits(&none, size, 2.5, slot_of)
+            .iter()
+            .all(|&v| v == 0.0));
+        assert_eq!(
+            Class::ALL.map(slot),
+            [1, 0, 2],
+            "slots follow the class colours' channels"
+        );
+    }
+}
