@@ -119,6 +119,10 @@ struct Args {
     /// Probability that a sample's walls are thickened by one pixel.
     #[arg(long, default_value_t = 0.0)]
     thicken: f64,
+    /// Probability that a sample is translated by up to half its side (uncovered: outside), so
+    /// the map's edge is not always an outside margin.
+    #[arg(long, default_value_t = 0.0)]
+    shift: f64,
     /// Train on generated maps only.
     #[arg(long)]
     no_real: bool,
@@ -261,6 +265,7 @@ fn training_data(args: &Args, size: usize) -> Result<TrainData> {
     Ok(data.with_jitter(Jitter {
         scale: args.scale_jitter,
         thicken: args.thicken,
+        shift: args.shift,
     })?)
 }
 

@@ -54,11 +54,17 @@ pub struct Jitter {
     pub scale: f64,
     /// Probability that walls are thickened by one pixel on every side.
     pub thicken: f64,
+    /// Probability that the map is translated by up to half its side on each axis, the
+    /// uncovered part outside. Why: plans are drawn centred on an outside margin, so without
+    /// it a model learns that the hidden border ring is outside, which is wrong on every crop
+    /// of a larger building (SLAM windows, campus plans) where the ring continues the rooms.
+    #[serde(default)]
+    pub shift: f64,
 }
 
 impl Jitter {
     pub fn is_off(&self) -> bool {
-        self.scale == 0.0 && self.thicken == 0.0
+        self.scale == 0.0 && self.thicken == 0.0 && self.shift == 0.0
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -70,6 +76,9 @@ impl Jitter {
                 "thicken probability {} is not in [0, 1]",
                 self.thicken
             ));
+        }
+        if !(0.0..=1.0).contains(&self.shift) {
+            return Err(format!("shift probability {} is not in [0, 1]", self.shift));
         }
         Ok(())
     }
@@ -85,8 +94,35 @@ impl Jitter {
         if self.thicken > 0.0 && rng.random_bool(self.thicken) {
             out = thicken(&out);
         }
+        if self.shift > 0.0 && rng.random_bool(self.shift) {
+            let half = (out.width / 2) as i64;
+            let (dx, dy) = (
+                rng.random_range(-half..=half),
+                rng.random_range(-half..=half),
+            );
+            out = translate(&out, dx, dy);
+        }
         Ok(out)
     }
+}
+
+/// The map moved by (dx, dy) pixels; what moves out is dropped, what is uncovered is outside.
+fn translate(map: &ClassMap, dx: i64, dy: i64) -> ClassMap {
+    let (w, h) = (map.width as i64, map.height as i64);
+    let mut out = ClassMap::filled(map.width, map.height, Class::Outside);
+    for y in 0..h {
+        let sy = y - dy;
+        if !(0..h).contains(&sy) {
+            continue;
+        }
+        for x in 0..w {
+            let sx = x - dx;
+            if (0..w).contains(&sx) {
+                out.data[(y * w + x) as usize] = map.data[(sy * w + sx) as usize];
+            }
+        }
+    }
+    out
 }
 
 /// Zooms a square map by `z` about a random centre, keeping its size.
@@ -233,12 +269,14 @@ mod tests {
         let thick = Jitter {
             scale: 0.0,
             thicken: 1.0,
+            shift: 0.0,
         };
         let t = thick.apply(&m, &mut ChaCha8Rng::seed_from_u64(0)).unwrap();
         assert_eq!(t.counts()[Class::Occupied as usize], 3 * 64);
         let z = Jitter {
             scale: 0.5,
             thicken: 0.0,
+            shift: 0.0,
         };
         let mut saw_outside = false;
         let mut saw_thin_crop = false;
@@ -257,11 +295,40 @@ mod tests {
         assert!(saw_outside && saw_thin_crop);
         assert!(Jitter {
             scale: 1.0,
-            thicken: 0.0
+            thicken: 0.0,
+            shift: 0.0,
         }
         .validate()
         .is_err());
         assert!(Jitter::default().is_off());
+    }
+
+    #[test]
+    fn shifts_move_the_map_and_uncover_outside() {
+        use rand::SeedableRng;
+        use rand_chacha::ChaCha8Rng;
+        let mut m = ClassMap::filled(8, 8, Class::Free);
+        m.set(2, 3, Class::Occupied);
+        let t = translate(&m, 3, -2);
+        assert_eq!(t.get(5, 1), Class::Occupied);
+        assert_eq!(t.counts()[Class::Occupied as usize], 1);
+        // Columns 0-2 and rows 6-7 are uncovered.
+        assert_eq!(t.counts()[Class::Outside as usize], 3 * 8 + 2 * 5);
+        assert_eq!(translate(&m, 0, 0), m);
+        let always = Jitter {
+            shift: 1.0,
+            ..Jitter::default()
+        };
+        let moved = (0..20)
+            .filter(|&s| always.apply(&m, &mut ChaCha8Rng::seed_from_u64(s)).unwrap() != m)
+            .count();
+        assert!(moved >= 18, "{moved} of 20 moved");
+        assert!(Jitter {
+            shift: 1.5,
+            ..Jitter::default()
+        }
+        .validate()
+        .is_err());
     }
 
     #[test]

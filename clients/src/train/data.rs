@@ -147,6 +147,10 @@ impl TrainData {
             h.update(b"jitter\0");
             h.update(self.jitter.scale.to_le_bytes());
             h.update(self.jitter.thicken.to_le_bytes());
+            if self.jitter.shift != 0.0 {
+                h.update(b"shift\0");
+                h.update(self.jitter.shift.to_le_bytes());
+            }
         }
         let d = h.finalize();
         d.iter().map(|b| format!("{b:02x}")).collect()
@@ -264,13 +268,15 @@ mod tests {
             .with_jitter(Jitter {
                 scale: 0.2,
                 thicken: 0.5,
+                shift: 0.0,
             })
             .unwrap();
         assert_ne!(d.fingerprint(), jittered.fingerprint());
         assert!(d
             .with_jitter(Jitter {
                 scale: -1.0,
-                thicken: 0.0
+                thicken: 0.0,
+                shift: 0.0,
             })
             .is_err());
     }
