@@ -123,6 +123,10 @@ struct Args {
     /// the map's edge is not always an outside margin.
     #[arg(long, default_value_t = 0.0)]
     shift: f64,
+    /// Probability that a sample is a random window of 1/2 to 4/5 of its side, enlarged to
+    /// the full map, so the map's edge runs through the building, as in a robot's map window.
+    #[arg(long, default_value_t = 0.0)]
+    crop: f64,
     /// Train on generated maps only.
     #[arg(long)]
     no_real: bool,
@@ -266,6 +270,7 @@ fn training_data(args: &Args, size: usize) -> Result<TrainData> {
         scale: args.scale_jitter,
         thicken: args.thicken,
         shift: args.shift,
+        crop: args.crop,
     })?)
 }
 

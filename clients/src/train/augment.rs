@@ -60,11 +60,17 @@ pub struct Jitter {
     /// of a larger building (SLAM windows, campus plans) where the ring continues the rooms.
     #[serde(default)]
     pub shift: f64,
+    /// Probability that a random window of 1/2 to 4/5 of the side is enlarged to the full map:
+    /// a crop whose edges run through the building on every side, as a robot's map window
+    /// does. A shift leaves an outside margin on the side it moves away from; a crop leaves
+    /// none, so the border ring is outside only where the map says so.
+    #[serde(default)]
+    pub crop: f64,
 }
 
 impl Jitter {
     pub fn is_off(&self) -> bool {
-        self.scale == 0.0 && self.thicken == 0.0 && self.shift == 0.0
+        self.scale == 0.0 && self.thicken == 0.0 && self.shift == 0.0 && self.crop == 0.0
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -80,6 +86,9 @@ impl Jitter {
         if !(0.0..=1.0).contains(&self.shift) {
             return Err(format!("shift probability {} is not in [0, 1]", self.shift));
         }
+        if !(0.0..=1.0).contains(&self.crop) {
+            return Err(format!("crop probability {} is not in [0, 1]", self.crop));
+        }
         Ok(())
     }
 
@@ -90,6 +99,9 @@ impl Jitter {
         if self.scale > 0.0 {
             let z = rng.random_range(1.0 - self.scale..=1.0 + self.scale);
             out = zoom(&out, z, rng)?;
+        }
+        if self.crop > 0.0 && rng.random_bool(self.crop) {
+            out = zoom(&out, rng.random_range(1.25..=2.0), rng)?;
         }
         if self.thicken > 0.0 && rng.random_bool(self.thicken) {
             out = thicken(&out);
@@ -269,14 +281,14 @@ mod tests {
         let thick = Jitter {
             scale: 0.0,
             thicken: 1.0,
-            shift: 0.0,
+            ..Jitter::default()
         };
         let t = thick.apply(&m, &mut ChaCha8Rng::seed_from_u64(0)).unwrap();
         assert_eq!(t.counts()[Class::Occupied as usize], 3 * 64);
         let z = Jitter {
             scale: 0.5,
             thicken: 0.0,
-            shift: 0.0,
+            ..Jitter::default()
         };
         let mut saw_outside = false;
         let mut saw_thin_crop = false;
@@ -296,7 +308,7 @@ mod tests {
         assert!(Jitter {
             scale: 1.0,
             thicken: 0.0,
-            shift: 0.0,
+            ..Jitter::default()
         }
         .validate()
         .is_err());
@@ -325,6 +337,46 @@ mod tests {
         assert!(moved >= 18, "{moved} of 20 moved");
         assert!(Jitter {
             shift: 1.5,
+            ..Jitter::default()
+        }
+        .validate()
+        .is_err());
+    }
+
+    #[test]
+    fn crops_leave_no_outside_margin() {
+        use rand::SeedableRng;
+        use rand_chacha::ChaCha8Rng;
+        // A building that fills the map: free with a wall every 8 px.
+        let mut m = ClassMap::filled(64, 64, Class::Free);
+        for y in (0..64).step_by(8) {
+            for x in 0..64 {
+                m.set(x, y, Class::Occupied);
+            }
+        }
+        let crop = Jitter {
+            crop: 1.0,
+            ..Jitter::default()
+        };
+        for seed in 0..10 {
+            let c = crop
+                .apply(&m, &mut ChaCha8Rng::seed_from_u64(seed))
+                .unwrap();
+            assert_eq!((c.width, c.height), (64, 64));
+            assert_eq!(c.counts()[Class::Outside as usize], 0, "seed {seed}");
+            // Enlarged 1.25-2x: the walls run 10-16 px apart instead of 8 (give or take a pixel).
+            let walls: Vec<usize> = (1..64)
+                .filter(|&y| c.get(0, y) == Class::Occupied && c.get(0, y - 1) != Class::Occupied)
+                .collect();
+            let gaps: Vec<usize> = walls.windows(2).map(|w| w[1] - w[0]).collect();
+            assert!(
+                !gaps.is_empty() && gaps.iter().all(|&g| (9..=17).contains(&g)),
+                "seed {seed}: wall gaps {gaps:?}"
+            );
+        }
+        assert!(!crop.is_off());
+        assert!(Jitter {
+            crop: -0.1,
             ..Jitter::default()
         }
         .validate()

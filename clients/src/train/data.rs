@@ -151,6 +151,10 @@ impl TrainData {
                 h.update(b"shift\0");
                 h.update(self.jitter.shift.to_le_bytes());
             }
+            if self.jitter.crop != 0.0 {
+                h.update(b"crop\0");
+                h.update(self.jitter.crop.to_le_bytes());
+            }
         }
         let d = h.finalize();
         d.iter().map(|b| format!("{b:02x}")).collect()
@@ -268,7 +272,7 @@ mod tests {
             .with_jitter(Jitter {
                 scale: 0.2,
                 thicken: 0.5,
-                shift: 0.0,
+                ..Jitter::default()
             })
             .unwrap();
         assert_ne!(d.fingerprint(), jittered.fingerprint());
@@ -276,7 +280,7 @@ mod tests {
             .with_jitter(Jitter {
                 scale: -1.0,
                 thicken: 0.0,
-                shift: 0.0,
+                ..Jitter::default()
             })
             .is_err());
     }
