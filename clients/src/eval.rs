@@ -31,6 +31,7 @@ use mapmae::grid::Class;
 use mapmae::inference::UncertaintyMethod;
 use mapmae::model::config::OutputKind;
 
+use crate::calibration::{CalibrationError, CalibrationSamples};
 use crate::labels_fit::{FitError, FitSample};
 use crate::scoring::{self, LabelScores, ScoringError};
 use crate::train::{FootprintWalk, MaskScheme, TrainError};
@@ -49,6 +50,8 @@ pub enum EvalError {
     Mask(#[from] TrainError),
     #[error(transparent)]
     Fit(#[from] FitError),
+    #[error(transparent)]
+    Calibration(#[from] CalibrationError),
     #[error("invalid evaluation input: {0}")]
     Invalid(String),
 }
@@ -423,6 +426,36 @@ pub fn label_fit_samples(
             let painted = unit_to_rgb(pred, map.width, map.height)?;
             let hidden: Vec<bool> = input.known.iter().map(|&k| !k).collect();
             out.push(FitSample::new(k, &painted, map, &hidden)?);
+            Ok(())
+        },
+    )?;
+    Ok(out)
+}
+
+/// A class model's hidden-pixel probabilities on `maps` under `schemes` (every `stride`-th
+/// hidden pixel), on the same masks as [`evaluate`]: the input of
+/// [`crate::calibration::CalibrationSamples::fit`].
+pub fn calibration_samples(
+    predictor: &dyn MapPredictor,
+    maps: &[ClassMap],
+    schemes: &[MaskScheme],
+    seed: u64,
+    batch: usize,
+    stride: usize,
+) -> Result<CalibrationSamples, EvalError> {
+    if predictor.output_kind() != OutputKind::ClassLogits {
+        return Err(EvalError::Calibration(CalibrationError::NotClassLogits));
+    }
+    let mut out = CalibrationSamples::default();
+    predict_masked(
+        predictor,
+        maps,
+        schemes,
+        seed,
+        batch,
+        |_, map, input, pred| {
+            let hidden: Vec<bool> = input.known.iter().map(|&k| !k).collect();
+            out.add(pred, map, &hidden, stride)?;
             Ok(())
         },
     )?;

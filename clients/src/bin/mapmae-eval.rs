@@ -17,8 +17,9 @@ use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 use mapmae::grid::{ClassMap, MAP_SIZE, PATCH};
 use mapmae::labels::{self, LabelFile, LabelRule};
-use mapmae::model::Mae;
+use mapmae::model::{Mae, MaeConfig};
 use mapmae::predictor::{Baseline, BaselineKind, MaePredictor, MapPredictor};
+use mapmae_clients::calibration::{self, Calibration};
 use mapmae_clients::dataset::{Dataset, LicenceFilter, LoadOptions, Source, Split};
 use mapmae_clients::eval::{self, default_schemes, EvalOptions};
 use mapmae_clients::labels_fit;
@@ -78,6 +79,11 @@ struct Args {
     /// `labels.json` into its directory, instead of evaluating.
     #[arg(long)]
     fit_labels: bool,
+    /// Fit the (single) class model's temperature and class offsets on the training split and
+    /// fold them into its weights in place (recorded in `calibration.json`; refused when that
+    /// file exists), instead of evaluating. Run it before --fit-labels.
+    #[arg(long, conflicts_with = "fit_labels")]
+    fit_calibration: bool,
     /// Training maps used by --fit-labels, spread evenly over the load order (all sources).
     #[arg(long, default_value_t = 240)]
     fit_maps: usize,
@@ -202,6 +208,9 @@ fn main() -> Result<()> {
     if args.fit_labels {
         return fit_labels(&args, sources, licences, &device);
     }
+    if args.fit_calibration {
+        return fit_calibration(&args, sources, licences, &device);
+    }
     drop(sources);
     let groups = groups(&args, licences)?;
     eprintln!(
@@ -305,6 +314,56 @@ fn fit_labels(
     if spec == "nearest" || spec == "unknown-as-free" {
         bail!("--fit-labels fits a model directory's rule; the baselines paint exact colours");
     }
+    let (maps, stride, total) = training_maps(args, sources, licences)?;
+    let p = predictor_with(spec, device, false)?;
+    let schemes = default_schemes();
+    let samples = eval::label_fit_samples(p.as_ref(), &maps, &schemes, args.seed, args.batch)?;
+    let plain = labels_fit::objective(&samples, &LabelRule::NEAREST);
+    let (rule, score) = labels_fit::fit(&samples, args.fit_steps)?;
+    let file =
+        LabelFile {
+            rule,
+            fitted_on: format!(
+            "{} training-split maps (every {:.2}th of {}, sources {:?}), masks {} with seed {}; \
+             objective: mean over the schemes of the per-map masked mIoU",
+            maps.len(),
+            stride,
+            total,
+            args.sources,
+            schemes.iter().map(|s| s.name()).collect::<Vec<_>>().join(", "),
+            args.seed
+        ),
+            score: Some(score),
+            score_nearest: Some(plain),
+        };
+    let path = PathBuf::from(spec).join(labels::FILE_NAME);
+    std::fs::write(&path, serde_json::to_string_pretty(&file)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
+    println!(
+        "label rule {:?}: objective {score:.4} (nearest colour {plain:.4}); wrote {}",
+        rule.bias,
+        path.display()
+    );
+    Ok(())
+}
+
+/// `--fit-maps` training-split maps spread evenly over the load order, the stride, and how
+/// many there were: what both fits run on.
+fn training_maps(
+    args: &Args,
+    sources: Vec<Source>,
+    licences: LicenceFilter,
+) -> Result<(Vec<ClassMap>, f64, usize)> {
+    if let Some(s) = sources
+        .iter()
+        .find(|s| matches!(s, Source::Kth | Source::Ipa))
+    {
+        bail!(
+            "{} is evaluation-only (its licence keeps it out of anything shipped, fitted rules \
+             included): fit with --sources r2v,slam",
+            s.name()
+        );
+    }
     let opts = LoadOptions {
         sources,
         licences,
@@ -321,34 +380,61 @@ fn fit_labels(
         .map(|i| all[(i as f64 * stride) as usize].map.clone())
         .collect();
     eprintln!("fitting on {} of {} training maps", maps.len(), all.len());
+    Ok((maps, stride, all.len()))
+}
+
+fn fit_calibration(
+    args: &Args,
+    sources: Vec<Source>,
+    licences: LicenceFilter,
+    device: &Device,
+) -> Result<()> {
+    let [spec] = args.predictors.as_slice() else {
+        bail!("--fit-calibration takes exactly one --predictor, a model directory");
+    };
+    let dir = PathBuf::from(spec);
+    let record = dir.join("calibration.json");
+    if record.exists() {
+        bail!(
+            "{} exists: this model is calibrated already (folding twice would compound)",
+            record.display()
+        );
+    }
+    let (maps, stride, total) = training_maps(args, sources, licences)?;
     let p = predictor_with(spec, device, false)?;
     let schemes = default_schemes();
-    let samples = eval::label_fit_samples(p.as_ref(), &maps, &schemes, args.seed, args.batch)?;
-    let plain = labels_fit::objective(&samples, &LabelRule::NEAREST);
-    let (rule, score) = labels_fit::fit(&samples, args.fit_steps)?;
-    let file =
-        LabelFile {
-            rule,
-            fitted_on: format!(
-            "{} training-split maps (every {:.2}th of {}, sources {:?}), masks {} with seed {}; \
-             objective: mean over the schemes of the per-map masked mIoU",
+    let samples = eval::calibration_samples(p.as_ref(), &maps, &schemes, args.seed, args.batch, 7)?;
+    let before = samples.nll(&Calibration::IDENTITY);
+    let (cal, after) = samples.fit()?;
+    drop(p);
+    let mut cfg = MaeConfig::from_file(&dir.join("config.json"))?;
+    let weights_path = dir.join("model.safetensors");
+    let mut tensors = candle_core::safetensors::load(&weights_path, device)
+        .with_context(|| format!("reading {}", weights_path.display()))?;
+    calibration::fold(&mut cfg, &mut tensors, &cal)?;
+    mapmae::model::weights::save_checkpoint(&dir, &cfg, &tensors)?;
+    let note = serde_json::json!({
+        "temperature": cal.temperature,
+        "offsets_occupied_free_outside": cal.offsets,
+        "folded_into": "decoder.decoder_pred (weight / T, bias / T + offset) and mapmae_nearest_prior / T",
+        "nll_before": before,
+        "nll_after": after,
+        "fitted_on": format!(
+            "{} hidden pixels (every 7th) of {} training-split maps (every {stride:.2}th of {total}, sources {:?}), masks {} with seed {}",
+            samples.len(),
             maps.len(),
-            stride,
-            all.len(),
             args.sources,
             schemes.iter().map(|s| s.name()).collect::<Vec<_>>().join(", "),
             args.seed
         ),
-            score: Some(score),
-            score_nearest: Some(plain),
-        };
-    let path = PathBuf::from(spec).join(labels::FILE_NAME);
-    std::fs::write(&path, serde_json::to_string_pretty(&file)? + "\n")
-        .with_context(|| format!("writing {}", path.display()))?;
+    });
+    std::fs::write(&record, serde_json::to_string_pretty(&note)? + "\n")
+        .with_context(|| format!("writing {}", record.display()))?;
     println!(
-        "label rule {:?}: objective {score:.4} (nearest colour {plain:.4}); wrote {}",
-        rule.bias,
-        path.display()
+        "calibration T {:.3}, offsets {:?}: NLL {before:.4} -> {after:.4}; folded into {}",
+        cal.temperature,
+        cal.offsets,
+        dir.display()
     );
     Ok(())
 }
