@@ -170,3 +170,41 @@ async fn an_rgb_model_refuses_what_needs_class_probabilities() {
     .await;
     assert_eq!(status, StatusCode::OK);
 }
+
+/// A class model whose nearest-known prior outweighs its (random) logits answers with the
+/// nearest fill: a wall that runs into the hidden rings is continued straight through them, and
+/// everything else stays free. What the prior adds reaches the HTTP answer, not only the
+/// evaluator.
+#[tokio::test]
+async fn the_nearest_prior_continues_a_wall_through_the_hidden_rings() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mut model = tiny_config();
+    model.output = OutputKind::ClassLogits;
+    model.nearest_prior = 50.0;
+    weights::write_random_checkpoint(dir.path(), &model, 7).expect("write model");
+    let mut cfg = ServerConfig::for_model(dir.path().display().to_string());
+    cfg.port = 0;
+    let app = app_with(cfg).await.0;
+    let mut map = mapmae::grid::ClassMap::filled(224, 224, mapmae::grid::Class::Free);
+    for y in 0..224 {
+        for x in 110..113 {
+            map.set(x, y, mapmae::grid::Class::Occupied);
+        }
+    }
+    let (status, _, bytes) = send(
+        &app,
+        post_bytes(
+            "/v1/inpaint?fov_rings=2&output=labels",
+            "image/png",
+            png(&map.to_rgb()),
+        ),
+    )
+    .await;
+    assert_ok(status, &bytes);
+    let img = image::load_from_memory(&bytes).unwrap().to_rgb8();
+    let wrong = (0..224u32)
+        .flat_map(|y| (0..224u32).map(move |x| (x, y)))
+        .filter(|&(x, y)| img.get_pixel(x, y).0 != map.get(x as usize, y as usize).rgb())
+        .count();
+    assert_eq!(wrong, 0, "{wrong} pixels differ from the continued wall");
+}
