@@ -208,3 +208,32 @@ async fn the_nearest_prior_continues_a_wall_through_the_hidden_rings() {
         .count();
     assert_eq!(wrong, 0, "{wrong} pixels differ from the continued wall");
 }
+
+/// The shipped default is a class model over a nearest prior, and a 3-class map sent as a bare
+/// PNG comes back as a clean 3-class map, prediction included.
+#[tokio::test]
+async fn the_default_model_answers_a_three_class_map_in_class_colours() {
+    let dir = ServerConfig::default_model_dir();
+    let model = mapmae::model::MaeConfig::from_file(&dir.join("config.json")).expect("config");
+    assert_eq!(model.output, OutputKind::ClassLogits, "{}", dir.display());
+    assert!(model.nearest_prior > 0.0, "{}", dir.display());
+    let mut cfg = ServerConfig::for_model(dir.display().to_string());
+    cfg.port = 0;
+    let app = app_with(cfg).await.0;
+    let (status, _, bytes) = send(
+        &app,
+        post_bytes(
+            "/v1/inpaint?fov_rings=2&output=prediction",
+            "image/png",
+            png(&floor_map().to_rgb()),
+        ),
+    )
+    .await;
+    assert_ok(status, &bytes);
+    let img = image::load_from_memory(&bytes).unwrap().to_rgb8();
+    let stray = img
+        .pixels()
+        .filter(|p| !CLASS_COLOURS.contains(&p.0))
+        .count();
+    assert_eq!(stray, 0, "{stray} pixels are no class colour");
+}
