@@ -145,6 +145,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "PNG encode",
         time(runs, || encode::encode_png_rgb(&comp).unwrap()),
     );
+    // What a class model with a nearest-known prior adds inside its predict, per map: the
+    // exact distance transform of the tile's known mask and the prior's logit planes.
+    let tile_known = &tile.known;
+    row(
+        "nearest prior (class models)",
+        time(runs, || {
+            mapmae::nearest::prior_logits(tile_known, side, 2.0, |j| j % 3)
+        }),
+    );
 
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

@@ -308,12 +308,7 @@ fn fit_labels(
     licences: LicenceFilter,
     device: &Device,
 ) -> Result<()> {
-    let [spec] = args.predictors.as_slice() else {
-        bail!("--fit-labels takes exactly one --predictor, a model directory");
-    };
-    if spec == "nearest" || spec == "unknown-as-free" {
-        bail!("--fit-labels fits a model directory's rule; the baselines paint exact colours");
-    }
+    let spec = the_model(args, "--fit-labels")?;
     let (maps, stride, total) = training_maps(args, sources, licences)?;
     let p = predictor_with(spec, device, false)?;
     let schemes = default_schemes();
@@ -345,6 +340,18 @@ fn fit_labels(
         path.display()
     );
     Ok(())
+}
+
+/// The one model directory a fit works on; the baselines paint exact class colours, so there
+/// is nothing to fit on them.
+fn the_model<'a>(args: &'a Args, flag: &str) -> Result<&'a str> {
+    let [spec] = args.predictors.as_slice() else {
+        bail!("{flag} takes exactly one --predictor, a model directory");
+    };
+    if spec == "nearest" || spec == "unknown-as-free" {
+        bail!("{flag} fits a model directory; the baselines paint exact class colours");
+    }
+    Ok(spec)
 }
 
 /// `--fit-maps` training-split maps spread evenly over the load order, the stride, and how
@@ -389,9 +396,7 @@ fn fit_calibration(
     licences: LicenceFilter,
     device: &Device,
 ) -> Result<()> {
-    let [spec] = args.predictors.as_slice() else {
-        bail!("--fit-calibration takes exactly one --predictor, a model directory");
-    };
+    let spec = the_model(args, "--fit-calibration")?;
     let dir = PathBuf::from(spec);
     let record = dir.join("calibration.json");
     if record.exists() {
