@@ -187,5 +187,71 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         [t[runs / 10], t[runs / 2], t[runs * 9 / 10]]
     });
     row("whole request, no-op forward (router)", whole);
+    prior_against_forward(&tile.known, &prepared.masks[0].visible, &unit, runs)?;
+    Ok(())
+}
+
+/// The default model's whole `predict` on the tile, with its nearest prior and with the same
+/// weights and the prior off, alternated run by run on one worker thread: the anchor for the
+/// prior's cost is the predict it is part of, measured in the same run.
+fn prior_against_forward(
+    known: &[bool],
+    visible: &[usize],
+    unit: &[f32],
+    runs: usize,
+) -> Result<(), Box<dyn std::error::Error>> {
+    use mapmae::model::{Mae, MaeConfig};
+    use mapmae::predictor::MaePredictor;
+    let dir = ServerConfig::default_model_dir();
+    let with = Mae::load_dir(&dir, &candle_core::Device::Cpu)?;
+    if with.config().nearest_prior == 0.0 {
+        println!("(the default model has no nearest prior: nothing to compare)");
+        return Ok(());
+    }
+    let off_dir = tempfile::tempdir()?;
+    let mut cfg: MaeConfig = with.config().clone();
+    cfg.nearest_prior = 0.0;
+    std::fs::write(
+        off_dir.path().join("config.json"),
+        serde_json::to_string(&cfg)?,
+    )?;
+    std::fs::copy(
+        dir.join("model.safetensors"),
+        off_dir.path().join("model.safetensors"),
+    )?;
+    let without = Mae::load_dir(off_dir.path(), &candle_core::Device::Cpu)?;
+    let (with, without) = (
+        MaePredictor::new(with, "with prior"),
+        MaePredictor::new(without, "prior off"),
+    );
+    let input = vec![PredictInput {
+        pixels: unit.to_vec(),
+        visible: visible.to_vec(),
+        known: known.to_vec(),
+    }];
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let (mut a, mut b) = (Vec::with_capacity(runs), Vec::with_capacity(runs));
+    pool.install(|| -> Result<(), PredictError> {
+        with.predict(&input)?;
+        without.predict(&input)?;
+        for _ in 0..runs {
+            let s = Instant::now();
+            std::hint::black_box(with.predict(&input)?);
+            a.push(s.elapsed());
+            let s = Instant::now();
+            std::hint::black_box(without.predict(&input)?);
+            b.push(s.elapsed());
+        }
+        Ok(())
+    })?;
+    a.sort();
+    b.sort();
+    let q = |t: &[Duration]| [t[runs / 10], t[runs / 2], t[runs * 9 / 10]];
+    row("default model predict, nearest prior on", q(&a));
+    row("default model predict, nearest prior off", q(&b));
+    println!(
+        "prior on / off, medians: {:.3}",
+        a[runs / 2].as_secs_f64() / b[runs / 2].as_secs_f64()
+    );
     Ok(())
 }

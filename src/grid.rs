@@ -57,6 +57,23 @@ impl Class {
         }
     }
 
+    /// The channel of this class's colour: its slot among a class model's three logits and
+    /// probabilities (occupied red 0, free green 1, outside blue 2).
+    pub fn slot(self) -> usize {
+        match self {
+            Class::Occupied => 0,
+            Class::Free => 1,
+            Class::Outside => 2,
+        }
+    }
+
+    /// The class of a logit / probability slot ([`Class::slot`]'s inverse); `None` past 2.
+    pub fn from_slot(slot: usize) -> Option<Class> {
+        [Class::Occupied, Class::Free, Class::Outside]
+            .get(slot)
+            .copied()
+    }
+
     /// The class whose colour is nearest (squared L2 in RGB) to `rgb`; ties go to the lower id.
     pub fn nearest(rgb: [u8; 3]) -> Class {
         let mut best = Class::Free;
@@ -264,6 +281,15 @@ mod tests {
             footprint_window(223, 223, 48, 224, 224),
             (199, 199, 224, 224)
         );
+    }
+
+    #[test]
+    fn slots_are_the_colour_channels_and_invert() {
+        for c in Class::ALL {
+            assert_eq!(c.rgb()[c.slot()], 255, "{c:?}");
+            assert_eq!(Class::from_slot(c.slot()), Some(c));
+        }
+        assert_eq!(Class::from_slot(3), None);
     }
 
     #[test]

@@ -3,8 +3,6 @@
 //! `mapmae_nearest_prior` in config.json), so the model learns only where the fill is wrong and
 //! starts from the baseline instead of from a blank map.
 
-use crate::grid::Class;
-
 /// For each pixel, the index of the nearest known pixel (exact Euclidean distance transform,
 /// Felzenszwalb-Huttenlocher, two 1-D passes), or None when nothing is known.
 pub fn nearest_known(known: &[bool], size: usize) -> Vec<Option<usize>> {
@@ -91,18 +89,10 @@ pub fn nearest_known(known: &[bool], size: usize) -> Vec<Option<usize>> {
     out
 }
 
-/// Slot of each class in the channel order of the class logits (the colour's channel).
-pub fn slot(class: Class) -> usize {
-    match class {
-        Class::Occupied => 0,
-        Class::Free => 1,
-        Class::Outside => 2,
-    }
-}
-
 /// The logit offsets of the nearest-known prior, (3, size, size) channel-major: `weight` in the
-/// slot of the nearest known pixel's class, 0 elsewhere. `slot_of(j)` is the class slot of
-/// known pixel j. With nothing known the prior is flat (all zeros), so the model alone decides.
+/// slot of the nearest known pixel's class, 0 elsewhere. `slot_of(j)` is the class slot
+/// ([`crate::grid::Class::slot`]) of known pixel j. With nothing known the prior is flat (all
+/// zeros), so the model alone decides.
 pub fn prior_logits(
     known: &[bool],
     size: usize,
@@ -125,6 +115,7 @@ pub fn prior_logits(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::grid::Class;
 
     fn brute(known: &[bool], size: usize, i: usize) -> i64 {
         let (x, y) = ((i % size) as i64, (i / size) as i64);
@@ -187,7 +178,7 @@ mod tests {
             .iter()
             .all(|&v| v == 0.0));
         assert_eq!(
-            Class::ALL.map(slot),
+            Class::ALL.map(Class::slot),
             [1, 0, 2],
             "slots follow the class colours' channels"
         );

@@ -183,7 +183,7 @@ impl MapPredictor for MaePredictor {
                         &item.known,
                         size,
                         cfg.nearest_prior,
-                        |j| nearest::slot(label_at(item, size, j)),
+                        |j| label_at(item, size, j).slot(),
                     ));
                 }
                 let prior = Tensor::from_vec(prior, img.dims(), dev)?;

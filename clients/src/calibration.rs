@@ -12,7 +12,6 @@ use std::collections::HashMap;
 use candle_core::Tensor;
 use mapmae::grid::ClassMap;
 use mapmae::model::MaeConfig;
-use mapmae::nearest;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationError {
@@ -78,7 +77,7 @@ impl CalibrationSamples {
                 continue;
             }
             self.probs.push([pred[i], pred[hw + i], pred[2 * hw + i]]);
-            self.truth.push(nearest::slot(truth.data[i]) as u8);
+            self.truth.push(truth.data[i].slot() as u8);
         }
         Ok(())
     }

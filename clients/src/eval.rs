@@ -223,11 +223,10 @@ impl Uncertainties {
     /// Adds the hidden pixels of one probability prediction.
     fn add_probabilities(&mut self, truth: &ClassMap, pred: &[f32], known: &[bool]) {
         let hw = truth.data.len();
-        const SLOT_CLASS: [Class; 3] = [Class::Occupied, Class::Free, Class::Outside];
         for i in (0..hw).filter(|&i| !known[i]) {
             let p = [pred[i], pred[hw + i], pred[2 * hw + i]];
             let top = (0..3).fold(0, |b, k| if p[k] > p[b] { k } else { b });
-            let wrong = SLOT_CLASS[top] != truth.data[i];
+            let wrong = Class::from_slot(top) != Some(truth.data[i]);
             self.reliability.add(p[top], !wrong);
             self.entropy.push(
                 UncertaintyMethod::Entropy

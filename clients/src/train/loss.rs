@@ -2,11 +2,13 @@
 //! needs it, so the served model carries no loss.
 
 use candle_core::{DType, Tensor, D};
+use mapmae::grid::PatchGrid;
 use mapmae::model::imaging::patchify;
 use mapmae::model::MaeConfig;
 use mapmae::nearest;
 
 use super::error::{Result, TrainError};
+use crate::scoring::patch_region;
 
 /// The MAE objective: mean squared error per masked patch, averaged over masked patches,
 /// in normalised pixel space (per-patch standardised targets when `norm_pix_loss`).
@@ -130,17 +132,17 @@ pub fn nearest_prior(
             pixel_values.dims()
         )));
     }
-    let (p, grid, hw) = (cfg.patch_size, cfg.grid(), h * w);
+    let (p, hw) = (cfg.patch_size, h * w);
+    let grid = PatchGrid {
+        cols: cfg.grid(),
+        rows: cfg.grid(),
+        patch: p,
+    };
     let values = pixel_values.flatten_all()?.to_vec1::<f32>()?;
     let mut out = Vec::with_capacity(b * 3 * hw);
     for (px, set) in values.chunks(3 * hw).zip(visible) {
-        let mut known = vec![false; hw];
-        for &j in set.iter().filter(|&&j| j < grid * grid) {
-            let (r, c) = (j / grid, j % grid);
-            for y in r * p..(r + 1) * p {
-                known[y * w + c * p..y * w + (c + 1) * p].fill(true);
-            }
-        }
+        let known = patch_region(&grid, set.iter().copied())
+            .map_err(|e| TrainError::Invalid(e.to_string()))?;
         out.extend(nearest::prior_logits(&known, h, cfg.nearest_prior, |j| {
             (0..3).find(|&s| px[s * hw + j] > 0.0).unwrap_or(1)
         }));
