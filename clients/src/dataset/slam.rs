@@ -6,7 +6,7 @@
 //! outside. The special cases of the data README:
 //! - `mode: trinary` with `free_thresh` 0.25: the usual unknown gray 205 (p = 0.196) would read
 //!   as free and turn the whole map free; when the image holds 205 the free threshold is capped
-//!   at [`UNKNOWN_205_FREE_CAP`].
+//!   at [`FREE_THRESH_CAP`].
 //! - Folders without a yaml (Stage worlds, i.e. willow-full): the resolution comes from the
 //!   `.world` file's `floorplan` size, and since Stage's unknown gray is 206 (p = 0.192, which
 //!   the default thresholds call free) a fixed gray rule is used: v >= 250 free, v <= 100
@@ -43,9 +43,8 @@ use super::{
     sorted_entries, window_samples, DatasetError, Licence, LoadOptions, MapSample, Source,
 };
 use mapmae::grid::{Class, ClassMap};
+use mapmae::mapio::map_server::{MapServerYaml, FREE_THRESH_CAP};
 
-/// Free threshold cap when the image holds the unknown gray 205.
-pub const UNKNOWN_205_FREE_CAP: f64 = 0.196;
 /// Width of the wall rim restored next to free space on black-exterior maps.
 pub const BLACK_RIM_PX: f64 = 2.0;
 /// Radius (m) of the disk that must fit through an opening of a drawn plan's outline for
@@ -58,17 +57,6 @@ pub const MIN_FOOTPRINT_M2: f64 = 10.0;
 /// Wall distance (m) and obstacle size (m²) of the IPA recipe, in metric form.
 const DRAWN_WALL_M: f64 = 0.2;
 const DRAWN_OBSTACLE_M2: f64 = 4.0;
-
-/// The part of a map_server yaml this crate uses.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MapMeta {
-    pub image: String,
-    pub resolution: f64,
-    pub negate: bool,
-    pub occupied_thresh: f64,
-    pub free_thresh: f64,
-    pub mode: Option<String>,
-}
 
 /// How gray values become classes.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -127,55 +115,18 @@ fn yaml_err(path: &Path, reason: impl Into<String>) -> DatasetError {
     }
 }
 
-/// Parses a map_server yaml.
-pub fn parse_yaml(text: &str, path: &Path) -> Result<MapMeta, DatasetError> {
-    let v: serde_yaml::Value =
-        serde_yaml::from_str(text).map_err(|e| yaml_err(path, e.to_string()))?;
-    let num = |key: &str| -> Result<f64, DatasetError> {
-        v.get(key)
-            .and_then(|x| x.as_f64().or_else(|| x.as_i64().map(|i| i as f64)))
-            .filter(|x| x.is_finite())
-            .ok_or_else(|| yaml_err(path, format!("missing or non-numeric {key}")))
-    };
-    let image = v
-        .get("image")
-        .and_then(|x| x.as_str())
-        .ok_or_else(|| yaml_err(path, "missing image"))?
-        .to_string();
-    let resolution = num("resolution")?;
-    if resolution <= 0.0 {
-        return Err(yaml_err(path, format!("resolution {resolution}")));
-    }
-    let negate = match v.get("negate") {
-        None => false,
-        Some(x) => match (x.as_bool(), x.as_i64()) {
-            (Some(b), _) => b,
-            (None, Some(i)) => i != 0,
-            _ => return Err(yaml_err(path, "negate is not 0/1")),
-        },
-    };
-    let occupied_thresh = num("occupied_thresh")?;
-    let free_thresh = num("free_thresh")?;
-    if !(0.0..=1.0).contains(&occupied_thresh) || !(0.0..=1.0).contains(&free_thresh) {
-        return Err(yaml_err(path, "thresholds outside 0..1"));
-    }
-    let mode = v.get("mode").and_then(|x| x.as_str()).map(str::to_string);
-    Ok(MapMeta {
-        image,
-        resolution,
-        negate,
-        occupied_thresh,
-        free_thresh,
-        mode,
-    })
+/// Parses a map_server yaml with the server's own reader, so a map folder in the data and a map
+/// uploaded to `/v1/...` with the same yaml agree on what it says (and on what is an error).
+pub fn parse_yaml(text: &str, path: &Path) -> Result<MapServerYaml, DatasetError> {
+    MapServerYaml::parse(text).map_err(|e| yaml_err(path, e.to_string()))
 }
 
 /// Thresholds for an image under a yaml, with the trinary-205 cap applied.
-pub fn thresholds_for(meta: &MapMeta, gray: &GrayImage) -> Thresholds {
+pub fn thresholds_for(meta: &MapServerYaml, gray: &GrayImage) -> Thresholds {
     let mut free = meta.free_thresh;
     let unknown = if meta.negate { 50 } else { 205 };
-    if free > UNKNOWN_205_FREE_CAP && gray.as_raw().contains(&unknown) {
-        free = UNKNOWN_205_FREE_CAP;
+    if free > FREE_THRESH_CAP && gray.as_raw().contains(&unknown) {
+        free = FREE_THRESH_CAP;
     }
     Thresholds::MapServer {
         negate: meta.negate,
@@ -464,4 +415,46 @@ pub fn load(dir: &Path, opts: &LoadOptions) -> Result<Vec<MapSample>, DatasetErr
         out.truncate(l);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_yaml_is_read_as_the_server_reads_it_and_errors_name_the_file() {
+        let text = "image: lab.pgm\nresolution: 0.05\norigin: [-10.0, -5.5, 0.0]\nnegate: 0\n\
+                    occupied_thresh: 0.65\nfree_thresh: 0.25\n";
+        let y = parse_yaml(text, Path::new("lab.yaml")).unwrap();
+        assert_eq!(
+            (y.image.as_str(), y.resolution, y.negate),
+            ("lab.pgm", 0.05, false)
+        );
+        assert_eq!(y, MapServerYaml::parse(text).unwrap());
+        // The 205 pitfall: capped only when the image holds the unknown gray.
+        let with_unknown = GrayImage::from_raw(2, 1, vec![205, 254]).unwrap();
+        let without = GrayImage::from_raw(2, 1, vec![0, 254]).unwrap();
+        let free_of = |g: &GrayImage| match thresholds_for(&y, g) {
+            Thresholds::MapServer { free, .. } => free,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(
+            (free_of(&with_unknown), free_of(&without)),
+            (FREE_THRESH_CAP, 0.25)
+        );
+        assert_eq!(
+            thresholds_for(&y, &with_unknown).classify(205),
+            Class::Outside
+        );
+        let err = parse_yaml(
+            "image: a.pgm\nresolution: -1\norigin: [0, 0, 0]\n",
+            Path::new("bad.yaml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("bad.yaml") && err.contains("resolution"),
+            "{err}"
+        );
+    }
 }
