@@ -43,6 +43,20 @@ pub enum InferenceError {
     Engine(#[from] EngineError),
     #[error("invalid uncertainty parameters: {0}")]
     Params(String),
+    /// A CPU-bound step that ran off the async runtime panicked or was cancelled.
+    #[error("a background computation failed: {0}")]
+    Background(String),
+}
+
+/// Runs `f` on tokio's blocking pool. Drawing n noisy copies of a 224x224 map and reducing n
+/// outputs takes milliseconds of CPU; on the runtime's few threads that would stall every other
+/// request's I/O (and `/healthz`) behind it.
+async fn off_runtime<T: Send + 'static>(
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<T, InferenceError> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| InferenceError::Background(e.to_string()))
 }
 
 /// Where a request's time went, for the timing headers. Parts of a request add up with `+`.
@@ -324,21 +338,30 @@ pub async fn uncertainty_raw(
     let mut variances = Vec::new();
     let mut means = Vec::new();
     for base in frame_inputs(prepared) {
-        let samples: Vec<PredictInput> = (0..params.samples)
-            .map(|_| base.with_noise(&normal, &mut rng))
-            .collect();
+        let n = params.samples;
+        let (samples, back) = off_runtime(move || {
+            let samples: Vec<PredictInput> =
+                (0..n).map(|_| base.with_noise(&normal, &mut rng)).collect();
+            (samples, rng)
+        })
+        .await?;
+        rng = back;
         // One job per worker, all queued at once: on an idle server the samples' forwards run
         // side by side instead of one worker doing all n while the others wait; under load
         // the jobs simply queue like any others.
         let cfg = engine.config();
         let jobs = cfg.workers.clamp(1, samples.len().max(1));
         let per = samples.len().div_ceil(jobs).clamp(1, cfg.max_batch.max(1));
-        let answers = futures_util::future::try_join_all(
-            samples.chunks(per).map(|c| engine.submit(c.to_vec())),
-        )
-        .await?;
+        let mut samples = samples.into_iter().peekable();
+        let mut chunks = Vec::with_capacity(jobs);
+        while samples.peek().is_some() {
+            chunks.push(samples.by_ref().take(per).collect::<Vec<_>>());
+        }
+        let answers =
+            futures_util::future::try_join_all(chunks.into_iter().map(|c| engine.submit(c)))
+                .await?;
         // The jobs ran at the same time: the wall time they took is the longest of each.
-        let mut outputs = Vec::with_capacity(samples.len());
+        let mut outputs = Vec::with_capacity(n);
         let mut frame = Timings::default();
         for r in answers {
             frame.queue = frame.queue.max(r.queue_time);
@@ -346,22 +369,7 @@ pub async fn uncertainty_raw(
             outputs.extend(r.outputs);
         }
         timings += frame;
-        let n = outputs.len() as f32;
-        let mut mean = vec![0f32; 3 * hw];
-        for o in &outputs {
-            for (m, v) in mean.iter_mut().zip(o) {
-                *m += v / n;
-            }
-        }
-        let mut var = vec![0f32; hw];
-        for o in &outputs {
-            for c in 0..3 {
-                for i in 0..hw {
-                    let d = o[c * hw + i] - mean[c * hw + i];
-                    var[i] += d * d / n;
-                }
-            }
-        }
+        let (var, mean) = off_runtime(move || mean_and_variance(&outputs, hw)).await?;
         variances.push(var);
         means.push(unit_chw_to_rgb(&mean, side, side));
     }
@@ -373,6 +381,28 @@ pub async fn uncertainty_raw(
         mean_composite,
         timings,
     })
+}
+
+/// Per pixel, the population variance over `outputs` (each (3, hw)) summed over the channels,
+/// and the mean output.
+fn mean_and_variance(outputs: &[Vec<f32>], hw: usize) -> (Vec<f32>, Vec<f32>) {
+    let n = outputs.len().max(1) as f32;
+    let mut mean = vec![0f32; 3 * hw];
+    for o in outputs {
+        for (m, v) in mean.iter_mut().zip(o) {
+            *m += v / n;
+        }
+    }
+    let mut var = vec![0f32; hw];
+    for o in outputs {
+        for c in 0..3 {
+            for i in 0..hw {
+                let d = o[c * hw + i] - mean[c * hw + i];
+                var[i] += d * d / n;
+            }
+        }
+    }
+    (var, mean)
 }
 
 /// The one-forward methods: the uncertainty of each pixel's class probabilities.
@@ -516,6 +546,19 @@ pub async fn predict_classes(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn variance_sums_the_channels_population_variance_per_pixel() {
+        // Two pixels, two samples: pixel 0 differs by 2 in channel 0 only, pixel 1 by 1 in
+        // every channel. Population variance is (d/2)^2 per differing channel.
+        let a = vec![0.0, 1.0, 5.0, 1.0, 5.0, 1.0];
+        let b = vec![2.0, 2.0, 5.0, 2.0, 5.0, 2.0];
+        let (var, mean) = mean_and_variance(&[a, b], 2);
+        assert_eq!(mean, vec![1.0, 1.5, 5.0, 1.5, 5.0, 1.5]);
+        assert_eq!(var, vec![1.0, 0.75]);
+        let (var, _) = mean_and_variance(&[vec![0.3; 6]], 2);
+        assert_eq!(var, vec![0.0, 0.0], "one sample has no spread");
+    }
 
     #[test]
     fn timings_add_up_field_by_field() {
