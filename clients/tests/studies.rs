@@ -140,6 +140,16 @@ async fn fov_study_scores_every_ring_and_resumes() {
     assert_eq!(again.rows, r.rows);
     assert_eq!(csv_lines(&r.csv), 7);
     server.stop().await;
+    // The folder is the tiny model's: a server with another model may not resume into it.
+    let other = start("nearest".into()).await;
+    let err = fov::run(&other.client, &maps, &cfg).await.unwrap_err();
+    assert!(
+        matches!(err, mapmae_clients::studies::StudyError::OtherModel { .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("`nearest`"), "{err}");
+    assert_eq!(csv_lines(&r.csv), 7);
+    other.stop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

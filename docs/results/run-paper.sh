@@ -4,14 +4,17 @@
 # Against a running server; from the repository root:
 #
 #   cargo run --release --bin mapmae-server &       # the default model, port 8080
-#   bash docs/results/run-paper.sh                  # results in docs/results/mapmae-small/paper/
+#   bash docs/results/run-paper.sh                  # results in docs/results/mapmae-small-v2/paper/
 #   MODEL=nearest PORT=8091 bash docs/results/run-paper.sh   # navigation against `--model nearest`
 #
+# MODEL names the output folder only; each study folder's model.json records the model whose
+# rows it holds, and a study refuses to resume a folder another model wrote (v1's results are in
+# docs/results/mapmae-small/, the first model's in mapmae-small-v1/).
 # Every study appends one CSV row per finished run and skips finished runs when rerun, so an
 # interrupted script is resumed by starting it again. Each study's wall time goes to
 # $OUT/timings.txt. CONCURRENCY runs are in flight at once (the server batches their forwards).
 set -euo pipefail
-MODEL=${MODEL:-mapmae-small}
+MODEL=${MODEL:-mapmae-small-v2}
 PORT=${PORT:-8080}
 CONCURRENCY=${CONCURRENCY:-4}
 SERVER=http://127.0.0.1:$PORT

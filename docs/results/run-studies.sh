@@ -5,15 +5,18 @@
 # docs/results/<model>/. Usage (from the repository root):
 #
 #   cargo run --release --bin mapmae-server &            # the default model, port 8080
-#   bash docs/results/run-studies.sh                     # results in docs/results/mapmae-small/
+#   bash docs/results/run-studies.sh                     # results in docs/results/mapmae-small-v2/
 #   MODEL=nearest PORT=8091 bash docs/results/run-studies.sh   # against `--model nearest`
 #
+# MODEL names the output folder only; each study folder's model.json records the model whose
+# rows it holds, and a study refuses to resume a folder another model wrote (v1's results are in
+# docs/results/mapmae-small/, the first model's in mapmae-small-v1/).
 # Every study appends one CSV row per finished run and skips finished runs when rerun, so an
 # interrupted script can simply be started again. The settings are the ones docs/results.md
 # reports; they are smaller than the paper's (see there) so that the whole script finishes
 # in about half an hour on a 2-core machine.
 set -euo pipefail
-MODEL=${MODEL:-mapmae-small}
+MODEL=${MODEL:-mapmae-small-v2}
 PORT=${PORT:-8080}
 SERVER=http://127.0.0.1:$PORT
 OUT=docs/results/$MODEL

@@ -42,6 +42,17 @@ pub enum StudyError {
         endpoint: &'static str,
         detail: String,
     },
+    /// The output folder holds another model's results: resuming would mix or reuse them.
+    #[error(
+        "{} holds results of {recorded}, but the server serves {serving}; \
+         give the study another --out, or remove the folder to start it again",
+        dir.display()
+    )]
+    OtherModel {
+        dir: PathBuf,
+        recorded: String,
+        serving: String,
+    },
     #[error("{0}")]
     Invalid(String),
 }

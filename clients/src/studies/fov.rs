@@ -24,8 +24,8 @@ use mapmae::mapio::MaskSpec;
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    decode_rgb, markdown_table, masked_request, mean_std, progress, reply_classes, spread,
-    write_text, ResultsCsv, RunRow,
+    decode_rgb, markdown_table, masked_request, mean_std, progress, provenance, reply_classes,
+    spread, write_text, ResultsCsv, RunRow,
 };
 use super::plan_api;
 use super::plot::{save_png, Canvas, BLACK, GREY, WHITE};
@@ -371,6 +371,7 @@ pub async fn run(
     if maps.is_empty() {
         return Err(StudyError::invalid("the FoV study needs at least one map"));
     }
+    provenance::bind_to_server(&cfg.out_dir, client).await?;
     let csv_path = cfg.out_dir.join("fov.csv");
     let mut csv = ResultsCsv::<FovRow>::open(&csv_path)?;
     let plan: Vec<(&MapSample, usize)> = maps

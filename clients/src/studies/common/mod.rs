@@ -1,9 +1,10 @@
 //! What the three studies share: where the maps come from and which of them a study uses
 //! (`maps`), seeds derived from run identities, connected free space (`region`), the known
-//! map as the API wants it (`requests`), resumable CSV output (`results`), progress bars and
-//! Markdown tables.
+//! map as the API wants it (`requests`), resumable CSV output (`results`) bound to the model
+//! that wrote it (`provenance`), progress bars and Markdown tables.
 
 mod maps;
+pub mod provenance;
 mod region;
 mod requests;
 mod results;

@@ -68,8 +68,8 @@ use mapmae::planning::{Cell, ExploreAlgorithm, Motion, U2Rule};
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    cells_to_field, derive_seed, floats_to_field, per_source, progress, write_text, ResultsCsv,
-    RunRow,
+    cells_to_field, derive_seed, floats_to_field, per_source, progress, provenance, write_text,
+    ResultsCsv, RunRow,
 };
 use super::StudyError;
 use crate::api::MapmaeClient;
@@ -353,6 +353,7 @@ pub async fn run(
             cfg.min_connected * 100.0
         )));
     }
+    provenance::bind_to_server(&cfg.out_dir, client).await?;
     let csv_path = cfg.out_dir.join("explore.csv");
     let mut csv = ResultsCsv::<ExploreRow>::open(&csv_path)?;
     let strategies = cfg.strategies();

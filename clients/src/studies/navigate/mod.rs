@@ -56,7 +56,7 @@ use serde::{Deserialize, Serialize};
 
 use super::common::{
     cells_to_field, derive_seed, free_connectivity, known_request, per_source, progress,
-    reply_classes, write_text, ResultsCsv, RunRow,
+    provenance, reply_classes, write_text, ResultsCsv, RunRow,
 };
 use super::plan_api;
 use super::plot::save_png;
@@ -220,6 +220,7 @@ pub async fn run(
     if chosen.is_empty() {
         return Err(StudyError::invalid("no maps to navigate"));
     }
+    provenance::bind_to_server(&cfg.out_dir, client).await?;
     let csv_path = cfg.out_dir.join("navigate.csv");
     let mut csv = ResultsCsv::<NavRow>::open(&csv_path)?;
     let methods: Vec<(String, Option<Horizon>)> = cfg
