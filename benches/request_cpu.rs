@@ -253,5 +253,61 @@ fn prior_against_forward(
         "prior on / off, medians: {:.3}",
         a[runs / 2].as_secs_f64() / b[runs / 2].as_secs_f64()
     );
+    // The noise uncertainty's batch: 8 noisy copies of the tile share its known mask, so
+    // the predictor makes their distance transform once. The same batch with each copy's mask
+    // one pixel apart (an unknown pixel marked known; its value is the tile's) makes 8, as
+    // every batch did before the transform was shared; with the prior off there is none.
+    use rand::SeedableRng;
+    let normal = rand_distr::Normal::new(0.0f32, 0.05)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let shared: Vec<PredictInput> = (0..8)
+        .map(|_| input[0].with_noise(&normal, &mut rng))
+        .collect();
+    let unknown: Vec<usize> = (0..known.len()).filter(|&i| !known[i]).collect();
+    let apart: Vec<PredictInput> = shared
+        .iter()
+        .zip(&unknown)
+        .map(|(p, &i)| {
+            let mut p = p.clone();
+            p.known[i] = true;
+            p
+        })
+        .collect();
+    let batch_runs = (runs / 8).max(10);
+    let (mut c, mut d, mut e) = (Vec::new(), Vec::new(), Vec::new());
+    pool.install(|| -> Result<(), PredictError> {
+        with.predict(&shared)?;
+        for _ in 0..batch_runs {
+            let s = Instant::now();
+            std::hint::black_box(with.predict(&shared)?);
+            c.push(s.elapsed());
+            let s = Instant::now();
+            std::hint::black_box(with.predict(&apart)?);
+            d.push(s.elapsed());
+            let s = Instant::now();
+            std::hint::black_box(without.predict(&shared)?);
+            e.push(s.elapsed());
+        }
+        Ok(())
+    })?;
+    for t in [&mut c, &mut d, &mut e] {
+        t.sort();
+    }
+    let q = |t: &[Duration]| {
+        [
+            t[batch_runs / 10],
+            t[batch_runs / 2],
+            t[batch_runs * 9 / 10],
+        ]
+    };
+    row("8 noisy copies, prior on, one shared transform", q(&c));
+    row("8 copies, masks 1 px apart, prior on, 8 transforms", q(&d));
+    row("8 noisy copies, prior off", q(&e));
+    let m = |t: &[Duration]| t[batch_runs / 2].as_secs_f64();
+    println!(
+        "batch of 8, medians: shared / 8 transforms {:.3}, shared / prior off {:.3}",
+        m(&c) / m(&d),
+        m(&c) / m(&e)
+    );
     Ok(())
 }

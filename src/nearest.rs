@@ -99,17 +99,27 @@ pub fn prior_logits(
     weight: f32,
     slot_of: impl Fn(usize) -> usize,
 ) -> Vec<f32> {
-    let hw = size * size;
-    let mut out = vec![0f32; 3 * hw];
-    if weight == 0.0 {
-        return out;
+    let mut out = vec![0f32; 3 * size * size];
+    if weight != 0.0 {
+        write_prior(&mut out, &nearest_known(known, size), weight, slot_of);
     }
-    for (i, near) in nearest_known(known, size).into_iter().enumerate() {
-        if let Some(j) = near {
+    out
+}
+
+/// [`prior_logits`] from a table [`nearest_known`] already made, into a zeroed (3, hw) `out`:
+/// maps that share a known mask (the noisy copies of one map) share one table.
+pub fn write_prior(
+    out: &mut [f32],
+    nearest: &[Option<usize>],
+    weight: f32,
+    slot_of: impl Fn(usize) -> usize,
+) {
+    let hw = nearest.len();
+    for (i, near) in nearest.iter().enumerate() {
+        if let Some(j) = *near {
             out[slot_of(j).min(2) * hw + i] = weight;
         }
     }
-    out
 }
 
 #[cfg(test)]

@@ -177,14 +177,20 @@ impl MapPredictor for MaePredictor {
         let img = imaging::unpatchify(&logits, cfg.patch_size, cfg.grid(), 3)?;
         let img = match cfg.output {
             OutputKind::ClassLogits if cfg.nearest_prior != 0.0 => {
-                let mut prior = Vec::with_capacity(batch.len() * 3 * hw);
-                for item in batch {
-                    prior.extend(nearest::prior_logits(
-                        &item.known,
-                        size,
-                        cfg.nearest_prior,
-                        |j| label_at(item, size, j).slot(),
-                    ));
+                let mut prior = vec![0f32; batch.len() * 3 * hw];
+                // The noise uncertainty's samples of one map share its known mask and sit
+                // side by side in a batch: their distance transform is made once. Each
+                // sample's own (noisy) colours still decide the class it spreads.
+                let mut last: Option<(&[bool], Vec<Option<usize>>)> = None;
+                for (item, out) in batch.iter().zip(prior.chunks_mut(3 * hw)) {
+                    let table = match last.take() {
+                        Some((mask, table)) if mask == item.known.as_slice() => (mask, table),
+                        _ => (item.known.as_slice(), nearest_known(&item.known, size)),
+                    };
+                    nearest::write_prior(out, &table.1, cfg.nearest_prior, |j| {
+                        label_at(item, size, j).slot()
+                    });
+                    last = Some(table);
                 }
                 let prior = Tensor::from_vec(prior, img.dims(), dev)?;
                 candle_nn::ops::softmax(&(img + prior)?, 1)?
@@ -335,7 +341,7 @@ mod tests {
                 .collect(),
         };
         let out = MaePredictor::new(mae, "t")
-            .predict(&[input])
+            .predict(std::slice::from_ref(&input))
             .unwrap()
             .remove(0);
         for i in 0..hw {
@@ -347,6 +353,31 @@ mod tests {
                 out[want * hw + i]
             );
         }
+        // A batch answers each map as it would alone, whether its neighbours share its known
+        // mask (noisy copies, whose transform is shared) or not.
+        let mae = Mae::load_dir(dir.path(), &candle_core::Device::Cpu).unwrap();
+        let p = MaePredictor::new(mae, "t");
+        let mut noisy = input.clone();
+        for v in noisy.pixels.iter_mut().step_by(5) {
+            *v = 1.0 - *v;
+        }
+        let mut other = input.clone();
+        other.known = (0..hw).map(|i| i % size == size - 1).collect();
+        let batch = [input.clone(), noisy, other, input];
+        let together = p.predict(&batch).unwrap();
+        for (k, item) in batch.iter().enumerate() {
+            let alone = p.predict(std::slice::from_ref(item)).unwrap().remove(0);
+            let worst = alone
+                .iter()
+                .zip(&together[k])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0f32, f32::max);
+            assert!(worst < 1e-4, "item {k} differs by {worst} in a batch");
+        }
+        assert!(
+            together[0] != together[1] && together[0] != together[2],
+            "the noisy copy and the other mask must not reuse item 0's answer"
+        );
         let rgb = MaeConfig::tiny_test();
         let dir = tempfile::tempdir().unwrap();
         weights::write_random_checkpoint(dir.path(), &rgb, 3).unwrap();
