@@ -191,7 +191,7 @@ fn slam_special_cases_on_synthetic_maps() {
     // Negate flips the reading: 254 -> p 0.996 occupied, 0 -> p 0 free, 205 -> 0.804 occupied.
     std::fs::write(
         a.join("m.yaml"),
-        "image: m.pgm\nresolution: 0.05\nnegate: 1\noccupied_thresh: 0.9\nfree_thresh: 0.196\n",
+        "image: m.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 1\noccupied_thresh: 0.9\nfree_thresh: 0.196\n",
     )
     .unwrap();
     let (m, _) = slam::read_map(&a).unwrap();
@@ -199,12 +199,23 @@ fn slam_special_cases_on_synthetic_maps() {
     // A yaml naming a missing image falls back to the folder's only image (porto.yaml).
     std::fs::write(
         a.join("m.yaml"),
-        "image: map.pgm\nresolution: 0.05\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+        "image: map.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
     )
     .unwrap();
     assert_eq!(slam::read_map(&a).unwrap().0.counts(), [200, 20, 980]);
-    std::fs::write(a.join("m.yaml"), "image: m.pgm\nresolution: -1\n").unwrap();
+    std::fs::write(
+        a.join("m.yaml"),
+        "image: m.pgm\nresolution: -1\norigin: [0, 0, 0]\n",
+    )
+    .unwrap();
     assert!(matches!(slam::read_map(&a), Err(DatasetError::Yaml { .. })));
+    // map_server needs the origin, and so does the server's parser the dataset reads with: a
+    // map the trainer reads is one the server takes.
+    std::fs::write(a.join("m.yaml"), "image: m.pgm\nresolution: 0.05\n").unwrap();
+    match slam::read_map(&a) {
+        Err(DatasetError::Yaml { reason, .. }) => assert!(reason.contains("origin"), "{reason}"),
+        other => panic!("a yaml without origin was read: {other:?}"),
+    }
 
     // Stage world without yaml: resolution from the floorplan size, fixed gray rule, and
     // 206 is unknown.
@@ -243,7 +254,7 @@ fn slam_special_cases_on_synthetic_maps() {
     std::fs::write(b.join("b.pgm"), text).unwrap();
     std::fs::write(
         b.join("b.yaml"),
-        "image: b.pgm\nresolution: 0.05\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+        "image: b.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
     )
     .unwrap();
     let (m, _) = slam::read_map(&b).unwrap();
