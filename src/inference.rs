@@ -22,6 +22,7 @@ use crate::labels::LabelRule;
 use crate::mapio::{self, EffectiveMask, MapIoError, Modality, Palette, Prepared};
 use crate::model::config::OutputKind;
 use crate::model::imaging::unit_chw_to_rgb;
+use crate::offload::cpu_bound;
 use crate::predictor::PredictInput;
 use image::RgbImage;
 use rand::SeedableRng;
@@ -43,20 +44,6 @@ pub enum InferenceError {
     Engine(#[from] EngineError),
     #[error("invalid uncertainty parameters: {0}")]
     Params(String),
-    /// A CPU-bound step that ran off the async runtime panicked or was cancelled.
-    #[error("a background computation failed: {0}")]
-    Background(String),
-}
-
-/// Runs `f` on tokio's blocking pool. Drawing n noisy copies of a 224x224 map and reducing n
-/// outputs takes milliseconds of CPU; on the runtime's few threads that would stall every other
-/// request's I/O (and `/healthz`) behind it.
-async fn off_runtime<T: Send + 'static>(
-    f: impl FnOnce() -> T + Send + 'static,
-) -> Result<T, InferenceError> {
-    tokio::task::spawn_blocking(f)
-        .await
-        .map_err(|e| InferenceError::Background(e.to_string()))
 }
 
 /// Where a request's time went, for the timing headers. Parts of a request add up with `+`.
@@ -144,7 +131,7 @@ async fn frame_outputs(
     engine: &Engine,
     prepared: &Prepared,
 ) -> Result<(Vec<Vec<f32>>, Timings), InferenceError> {
-    let inputs = frame_inputs(prepared);
+    let inputs = cpu_bound(|| frame_inputs(prepared));
     let max = engine.config().max_batch;
     let mut timings = Timings::default();
     let mut outputs = Vec::with_capacity(inputs.len());
@@ -172,28 +159,30 @@ pub async fn inpaint(
     let side = engine.predictor().image_size();
     let (outputs, timings) = frame_outputs(engine, prepared).await?;
     let framing = &prepared.framed.framing;
-    let raw: Vec<RgbImage> = outputs
-        .iter()
-        .map(|o| unit_chw_to_rgb(o, side, side))
-        .collect();
-    let (prediction, probabilities) = if has_class_probabilities(engine) {
-        let rule = engine.predictor().labels();
-        let classes: Vec<RgbImage> = raw.iter().map(|r| class_colours(rule, r)).collect();
-        (
-            mapio::unframe(framing, &classes)?,
-            with_probabilities
-                .then(|| mapio::unframe(framing, &raw))
-                .transpose()?,
-        )
-    } else {
-        (mapio::unframe(framing, &raw)?, None)
-    };
-    let composite = mapio::composite(&prepared.input.rgb, &prepared.input.known, &prediction)?;
-    Ok(Inpainted {
-        prediction,
-        composite,
-        probabilities,
-        timings,
+    cpu_bound(|| {
+        let raw: Vec<RgbImage> = outputs
+            .iter()
+            .map(|o| unit_chw_to_rgb(o, side, side))
+            .collect();
+        let (prediction, probabilities) = if has_class_probabilities(engine) {
+            let rule = engine.predictor().labels();
+            let classes: Vec<RgbImage> = raw.iter().map(|r| class_colours(rule, r)).collect();
+            (
+                mapio::unframe(framing, &classes)?,
+                with_probabilities
+                    .then(|| mapio::unframe(framing, &raw))
+                    .transpose()?,
+            )
+        } else {
+            (mapio::unframe(framing, &raw)?, None)
+        };
+        let composite = mapio::composite(&prepared.input.rgb, &prepared.input.known, &prediction)?;
+        Ok(Inpainted {
+            prediction,
+            composite,
+            probabilities,
+            timings,
+        })
     })
 }
 
@@ -337,15 +326,10 @@ pub async fn uncertainty_raw(
     let mut timings = Timings::default();
     let mut variances = Vec::new();
     let mut means = Vec::new();
-    for base in frame_inputs(prepared) {
+    for base in cpu_bound(|| frame_inputs(prepared)) {
         let n = params.samples;
-        let (samples, back) = off_runtime(move || {
-            let samples: Vec<PredictInput> =
-                (0..n).map(|_| base.with_noise(&normal, &mut rng)).collect();
-            (samples, rng)
-        })
-        .await?;
-        rng = back;
+        let samples: Vec<PredictInput> =
+            cpu_bound(|| (0..n).map(|_| base.with_noise(&normal, &mut rng)).collect());
         // One job per worker, all queued at once: on an idle server the samples' forwards run
         // side by side instead of one worker doing all n while the others wait; under load
         // the jobs simply queue like any others.
@@ -369,17 +353,22 @@ pub async fn uncertainty_raw(
             outputs.extend(r.outputs);
         }
         timings += frame;
-        let (var, mean) = off_runtime(move || mean_and_variance(&outputs, hw)).await?;
+        let (var, mean) = cpu_bound(|| {
+            let (var, mean) = mean_and_variance(&outputs, hw);
+            (var, unit_chw_to_rgb(&mean, side, side))
+        });
         variances.push(var);
-        means.push(unit_chw_to_rgb(&mean, side, side));
+        means.push(mean);
     }
-    let variance = mapio::unframe_values(&prepared.framed.framing, &variances)?;
-    let mean = mapio::unframe(&prepared.framed.framing, &means)?;
-    let mean_composite = mapio::composite(&prepared.input.rgb, &prepared.input.known, &mean)?;
-    Ok(Uncertainty {
-        variance,
-        mean_composite,
-        timings,
+    cpu_bound(|| {
+        let variance = mapio::unframe_values(&prepared.framed.framing, &variances)?;
+        let mean = mapio::unframe(&prepared.framed.framing, &means)?;
+        let mean_composite = mapio::composite(&prepared.input.rgb, &prepared.input.known, &mean)?;
+        Ok(Uncertainty {
+            variance,
+            mean_composite,
+            timings,
+        })
     })
 }
 
@@ -412,9 +401,21 @@ async fn probability_uncertainty(
     method: UncertaintyMethod,
 ) -> Result<Uncertainty, InferenceError> {
     check_method(engine, method)?;
+    let (outputs, timings) = frame_outputs(engine, prepared).await?;
+    cpu_bound(|| stitch_probability_uncertainty(engine, prepared, method, &outputs, timings))
+}
+
+/// [`probability_uncertainty`] once every frame's output is in: per-pixel values and class
+/// colours, stitched.
+fn stitch_probability_uncertainty(
+    engine: &Engine,
+    prepared: &Prepared,
+    method: UncertaintyMethod,
+    outputs: &[Vec<f32>],
+    timings: Timings,
+) -> Result<Uncertainty, InferenceError> {
     let side = engine.predictor().image_size();
     let hw = side * side;
-    let (outputs, timings) = frame_outputs(engine, prepared).await?;
     let values: Vec<Vec<f32>> = outputs
         .iter()
         .map(|o| {
@@ -537,7 +538,7 @@ pub async fn predict_classes(
         }
     };
     Ok(ClassPrediction {
-        classes: classify(engine, &out.composite),
+        classes: cpu_bound(|| classify(engine, &out.composite)),
         variance,
         timings,
     })

@@ -10,6 +10,7 @@ pub mod labels;
 pub mod mapio;
 pub mod model;
 pub mod nearest;
+mod offload;
 pub mod planning;
 pub mod predictor;
 pub mod server;

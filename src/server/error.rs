@@ -149,7 +149,6 @@ impl From<InferenceError> for ApiError {
             InferenceError::Map(m) => m.into(),
             InferenceError::Engine(e) => e.into(),
             InferenceError::Params(m) => ApiError::Validation(m),
-            InferenceError::Background(m) => ApiError::Internal(m),
         }
     }
 }

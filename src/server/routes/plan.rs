@@ -10,6 +10,7 @@ use axum::Json;
 use crate::grid::ClassMap;
 use crate::inference::{self, Spread, Timings, UncertaintyParams};
 use crate::mapio::{encode, MaskSpec};
+use crate::offload::cpu_bound;
 use crate::planning::{
     explore_step, navigate_on, Cell, Costmap, CostmapInput, CostmapParams, ExploreAlgorithm,
     ExploreParams, ExploreState, NavigateParams, Point, UnknownPolicy,
@@ -113,9 +114,12 @@ fn classes_png(m: &ClassMap) -> Result<String, ApiError> {
 pub async fn navigate(State(st): State<SharedState>, body: Body) -> Response {
     let s = st.clone();
     st.run("navigate", async move {
-        let req: NavigateRequest = body.json()?;
-        let unc = uncertainty(req.uncertainty)?;
-        let km = KnownMap::load(&s, &req.map)?;
+        let (req, unc, km) = cpu_bound(|| -> Result<_, ApiError> {
+            let req: NavigateRequest = body.json()?;
+            let unc = uncertainty(req.uncertainty)?;
+            let km = KnownMap::load(&s, &req.map)?;
+            Ok((req, unc, km))
+        })?;
         let frame = km.frame(req.coords);
         let (start, goal) = (
             frame.to_cell(req.robot, "robot")?,
@@ -154,44 +158,47 @@ pub async fn navigate(State(st): State<SharedState>, body: Body) -> Response {
         } else {
             (None, None, Timings::default())
         };
-        let input = CostmapInput {
-            map: &km.classes,
-            known: Some(km.known()),
-            predicted: predicted.as_ref(),
-            uncertainty: uncertainty.as_deref(),
-        };
-        input.validate(policy)?;
-        let costmap = Costmap::build(&input, &params.costmap)?;
-        let d = navigate_on(&costmap, &input, start, goal, &params)?;
-        let costmap_png = if req.include_costmap {
-            let img = image::GrayImage::from_raw(
-                costmap.width() as u32,
-                costmap.height() as u32,
-                costmap.to_nav2(),
-            )
-            .ok_or_else(|| ApiError::Internal("costmap size".into()))?;
-            Some(encode::base64_encode(&encode::encode_png_gray(&img)?))
-        } else {
-            None
-        };
-        let resp = NavigateResponse {
-            path: d.path.cells.iter().map(|&c| frame.to_request(c)).collect(),
-            path_length: d.path.length(),
-            path_cost: d.path.cost,
-            waypoint: frame.to_request(d.waypoint),
-            waypoint_index: d.waypoint_index,
-            limit: d.limit,
-            reached: d.reached,
-            prediction_used: predicted.is_some(),
-            unknown_policy: policy,
-            prediction_png: match (&predicted, req.include_prediction) {
-                (Some(p), true) => Some(classes_png(p)?),
-                _ => None,
-            },
-            costmap_png,
-            timings_ms: timings.into(),
-        };
-        Ok(Answer::new(Json(resp), timings))
+        // Costmap, A* and encoding grow with the map: off the runtime's threads.
+        cpu_bound(|| {
+            let input = CostmapInput {
+                map: &km.classes,
+                known: Some(km.known()),
+                predicted: predicted.as_ref(),
+                uncertainty: uncertainty.as_deref(),
+            };
+            input.validate(policy)?;
+            let costmap = Costmap::build(&input, &params.costmap)?;
+            let d = navigate_on(&costmap, &input, start, goal, &params)?;
+            let costmap_png = if req.include_costmap {
+                let img = image::GrayImage::from_raw(
+                    costmap.width() as u32,
+                    costmap.height() as u32,
+                    costmap.to_nav2(),
+                )
+                .ok_or_else(|| ApiError::Internal("costmap size".into()))?;
+                Some(encode::base64_encode(&encode::encode_png_gray(&img)?))
+            } else {
+                None
+            };
+            let resp = NavigateResponse {
+                path: d.path.cells.iter().map(|&c| frame.to_request(c)).collect(),
+                path_length: d.path.length(),
+                path_cost: d.path.cost,
+                waypoint: frame.to_request(d.waypoint),
+                waypoint_index: d.waypoint_index,
+                limit: d.limit,
+                reached: d.reached,
+                prediction_used: predicted.is_some(),
+                unknown_policy: policy,
+                prediction_png: match (&predicted, req.include_prediction) {
+                    (Some(p), true) => Some(classes_png(p)?),
+                    _ => None,
+                },
+                costmap_png,
+                timings_ms: timings.into(),
+            };
+            Ok(Answer::new(Json(resp), timings))
+        })
     })
     .await
 }
@@ -211,9 +218,12 @@ pub async fn navigate(State(st): State<SharedState>, body: Body) -> Response {
 pub async fn explore(State(st): State<SharedState>, body: Body) -> Response {
     let s = st.clone();
     st.run("explore", async move {
-        let req: ExploreRequest = body.json()?;
-        let unc = uncertainty(req.uncertainty)?;
-        let km = KnownMap::load(&s, &req.map)?;
+        let (req, unc, km) = cpu_bound(|| -> Result<_, ApiError> {
+            let req: ExploreRequest = body.json()?;
+            let unc = uncertainty(req.uncertainty)?;
+            let km = KnownMap::load(&s, &req.map)?;
+            Ok((req, unc, km))
+        })?;
         let frame = km.frame(req.coords);
         let robots = req
             .robots
@@ -263,24 +273,26 @@ pub async fn explore(State(st): State<SharedState>, body: Body) -> Response {
         } else {
             (None, Timings::default())
         };
-        let d = explore_step(&state, &params)?;
-        let known = &state.explored;
-        let explored = known.iter().filter(|&&k| k).count() as f64 / known.len().max(1) as f64;
-        let resp = ExploreResponse {
-            targets: d.targets.iter().map(|&c| frame.to_request(c)).collect(),
-            centres: d.centres.iter().map(|&p| frame.flip_point(p)).collect(),
-            assignment: d.assignment,
-            stabilised: d.stabilised,
-            done: d.done,
-            phase: d.phase,
-            centre_shift: d.centre_shift,
-            candidates: d.candidates,
-            prediction_png: predicted.as_ref().map(classes_png).transpose()?,
-            explored_fraction: explored,
-            variance_threshold: d.variance_threshold,
-            timings_ms: timings.into(),
-        };
-        Ok(Answer::new(Json(resp), timings))
+        cpu_bound(|| {
+            let d = explore_step(&state, &params)?;
+            let known = &state.explored;
+            let explored = known.iter().filter(|&&k| k).count() as f64 / known.len().max(1) as f64;
+            let resp = ExploreResponse {
+                targets: d.targets.iter().map(|&c| frame.to_request(c)).collect(),
+                centres: d.centres.iter().map(|&p| frame.flip_point(p)).collect(),
+                assignment: d.assignment,
+                stabilised: d.stabilised,
+                done: d.done,
+                phase: d.phase,
+                centre_shift: d.centre_shift,
+                candidates: d.candidates,
+                prediction_png: predicted.as_ref().map(classes_png).transpose()?,
+                explored_fraction: explored,
+                variance_threshold: d.variance_threshold,
+                timings_ms: timings.into(),
+            };
+            Ok(Answer::new(Json(resp), timings))
+        })
     })
     .await
 }

@@ -7,9 +7,10 @@ use axum::Json;
 
 use crate::inference;
 use crate::mapio::{self, encode, MaskSpec, OccupancyGrid, Prepared};
+use crate::offload::cpu_bound;
 use crate::server::error::{ApiError, ErrorBody};
 use crate::server::extract::{integral_numbers, ApiQuery, Body, MediaType};
-use crate::server::payload::{grid_answer, uncertainty_params};
+use crate::server::payload::{grid_answer, uncertainty_params, Loaded};
 use crate::server::state::{Answer, SharedState};
 use crate::server::wire::predict::ImageBytes;
 use crate::server::wire::{
@@ -98,7 +99,7 @@ pub async fn inpaint(
 ) -> Response {
     let s = st.clone();
     st.run("inpaint", async move {
-        let (req, is_bare) = parse_body(&body, &q)?;
+        let (req, is_bare) = cpu_bound(|| parse_body(&body, &q))?;
         let output = out_q.output.unwrap_or_default();
         let wants_probabilities = if is_bare {
             output == InpaintOutput::Probabilities
@@ -108,60 +109,64 @@ pub async fn inpaint(
         if wants_probabilities {
             inference::require_class_probabilities(&s.engine, "a probabilities image")?;
         }
-        let loaded = req.prepare(&s.limits, is_bare.then_some(&body.bytes[..]), &req.mask())?;
+        let loaded =
+            cpu_bound(|| req.prepare(&s.limits, is_bare.then_some(&body.bytes[..]), &req.mask()))?;
         let out = inference::inpaint(&s.engine, &loaded.prepared, wants_probabilities).await?;
-        let decoded = &loaded.map.decoded;
-        // A bare answer that is not the label image does not pay for labelling.
-        let labels = if is_bare && output != InpaintOutput::Labels {
-            None
-        } else {
-            inference::label_image(
-                &s.engine,
-                decoded.modality,
-                decoded.palette.as_ref(),
-                &out.composite,
-            )?
-        };
-        if is_bare {
-            let img = match output {
-                InpaintOutput::Composite => &out.composite,
-                InpaintOutput::Prediction => &out.prediction,
-                InpaintOutput::Labels => labels.as_ref().unwrap_or(&out.composite),
-                InpaintOutput::Probabilities => out
-                    .probabilities
-                    .as_ref()
-                    .ok_or_else(|| ApiError::Internal("probabilities went missing".into()))?,
+        // Labelling, encoding and serialising grow with the map: off the runtime's threads.
+        cpu_bound(|| {
+            let decoded = &loaded.map.decoded;
+            // A bare answer that is not the label image does not pay for labelling.
+            let labels = if is_bare && output != InpaintOutput::Labels {
+                None
+            } else {
+                inference::label_image(
+                    &s.engine,
+                    decoded.modality,
+                    decoded.palette.as_ref(),
+                    &out.composite,
+                )?
             };
-            return Ok(Answer::new(
-                png_response(encode::encode_png_rgb(img)?),
-                out.timings,
-            ));
-        }
-        let grid = match &loaded.map.grid {
-            Some(_) => {
-                let classes = inference::classify(&s.engine, &out.composite);
-                grid_answer(&loaded.map, &classes, &loaded.prepared.input.known)?
+            if is_bare {
+                let img = match output {
+                    InpaintOutput::Composite => &out.composite,
+                    InpaintOutput::Prediction => &out.prediction,
+                    InpaintOutput::Labels => labels.as_ref().unwrap_or(&out.composite),
+                    InpaintOutput::Probabilities => out
+                        .probabilities
+                        .as_ref()
+                        .ok_or_else(|| ApiError::Internal("probabilities went missing".into()))?,
+                };
+                return Ok(Answer::new(
+                    png_response(encode::encode_png_rgb(img)?),
+                    out.timings,
+                ));
             }
-            None => None,
-        };
-        let resp = InpaintResponse {
-            model: s.model.id.clone(),
-            modality: decoded.modality,
-            width: out.composite.width() as usize,
-            height: out.composite.height() as usize,
-            composite_png: base64_png(&out.composite)?,
-            prediction_png: base64_png(&out.prediction)?,
-            probabilities_png: out.probabilities.as_ref().map(base64_png).transpose()?,
-            labels_png: labels.as_ref().map(base64_png).transpose()?,
-            palette: decoded
-                .palette
-                .as_ref()
-                .map(|p| p.colors().iter().map(|&c| mapio::palette::hex(c)).collect()),
-            mask: report(&loaded.prepared),
-            grid,
-            timings_ms: out.timings.into(),
-        };
-        Ok(Answer::new(Json(resp), out.timings))
+            let grid = match &loaded.map.grid {
+                Some(_) => {
+                    let classes = inference::classify(&s.engine, &out.composite);
+                    grid_answer(&loaded.map, &classes, &loaded.prepared.input.known)?
+                }
+                None => None,
+            };
+            let resp = InpaintResponse {
+                model: s.model.id.clone(),
+                modality: decoded.modality,
+                width: out.composite.width() as usize,
+                height: out.composite.height() as usize,
+                composite_png: base64_png(&out.composite)?,
+                prediction_png: base64_png(&out.prediction)?,
+                probabilities_png: out.probabilities.as_ref().map(base64_png).transpose()?,
+                labels_png: labels.as_ref().map(base64_png).transpose()?,
+                palette: decoded
+                    .palette
+                    .as_ref()
+                    .map(|p| p.colors().iter().map(|&c| mapio::palette::hex(c)).collect()),
+                mask: report(&loaded.prepared),
+                grid,
+                timings_ms: out.timings.into(),
+            };
+            Ok(Answer::new(Json(resp), out.timings))
+        })
     })
     .await
 }
@@ -192,7 +197,7 @@ pub async fn uncertainty(
 ) -> Response {
     let s = st.clone();
     st.run("uncertainty", async move {
-        let (req, is_bare) = parse_body(&body, &q)?;
+        let (req, is_bare) = cpu_bound(|| parse_body(&body, &q))?;
         // The query's settings are checked either way; a bare image is read with them.
         let from_query = uncertainty_params(uq.n, uq.sigma, uq.seed)?;
         let mut params = if is_bare {
@@ -202,41 +207,44 @@ pub async fn uncertainty(
         };
         params.method = uq.method.unwrap_or_default();
         inference::check_method(&s.engine, params.method)?;
-        let loaded = req.prepare(&s.limits, is_bare.then_some(&body.bytes[..]), &req.mask())?;
+        let loaded =
+            cpu_bound(|| req.prepare(&s.limits, is_bare.then_some(&body.bytes[..]), &req.mask()))?;
         let u = inference::uncertainty(&s.engine, &loaded.prepared, &params).await?;
-        let (w, h) = (
-            u.mean_composite.width() as usize,
-            u.mean_composite.height() as usize,
-        );
-        let heat = encode::encode_png_heatmap(&u.variance, w, h)?;
-        if is_bare {
-            let bytes = match uq.output.unwrap_or_default() {
-                UncertaintyOutput::Heatmap => heat,
-                UncertaintyOutput::Mean => encode::encode_png_rgb(&u.mean_composite)?,
+        cpu_bound(|| {
+            let (w, h) = (
+                u.mean_composite.width() as usize,
+                u.mean_composite.height() as usize,
+            );
+            let heat = encode::encode_png_heatmap(&u.variance, w, h)?;
+            if is_bare {
+                let bytes = match uq.output.unwrap_or_default() {
+                    UncertaintyOutput::Heatmap => heat,
+                    UncertaintyOutput::Mean => encode::encode_png_rgb(&u.mean_composite)?,
+                };
+                return Ok(Answer::new(png_response(bytes), u.timings));
+            }
+            let raw: Vec<u8> = u.variance.iter().flat_map(|v| v.to_le_bytes()).collect();
+            let max = u.variance.iter().copied().fold(0f32, f32::max);
+            let mean = u.variance.iter().sum::<f32>() / u.variance.len().max(1) as f32;
+            let resp = UncertaintyResponse {
+                model: s.model.id.clone(),
+                width: w,
+                height: h,
+                method: params.method,
+                n: params.samples,
+                sigma: params.sigma,
+                seed: params.seed,
+                variance_f32: encode::base64_encode(&raw),
+                variance: req.variance_as_array.then(|| u.variance.clone()),
+                heatmap_png: encode::base64_encode(&heat),
+                variance_max: max,
+                variance_mean: mean,
+                mean_png: base64_png(&u.mean_composite)?,
+                mask: report(&loaded.prepared),
+                timings_ms: u.timings.into(),
             };
-            return Ok(Answer::new(png_response(bytes), u.timings));
-        }
-        let raw: Vec<u8> = u.variance.iter().flat_map(|v| v.to_le_bytes()).collect();
-        let max = u.variance.iter().copied().fold(0f32, f32::max);
-        let mean = u.variance.iter().sum::<f32>() / u.variance.len().max(1) as f32;
-        let resp = UncertaintyResponse {
-            model: s.model.id.clone(),
-            width: w,
-            height: h,
-            method: params.method,
-            n: params.samples,
-            sigma: params.sigma,
-            seed: params.seed,
-            variance_f32: encode::base64_encode(&raw),
-            variance: req.variance_as_array.then(|| u.variance.clone()),
-            heatmap_png: encode::base64_encode(&heat),
-            variance_max: max,
-            variance_mean: mean,
-            mean_png: base64_png(&u.mean_composite)?,
-            mask: report(&loaded.prepared),
-            timings_ms: u.timings.into(),
-        };
-        Ok(Answer::new(Json(resp), u.timings))
+            Ok(Answer::new(Json(resp), u.timings))
+        })
     })
     .await
 }
@@ -255,35 +263,45 @@ pub async fn uncertainty(
 pub async fn occupancy(State(st): State<SharedState>, body: Body) -> Response {
     let s = st.clone();
     st.run("occupancy", async move {
-        // A bare grid (has `info` and `data`) or a request object; parsed by shape so that
-        // serde's message names the field at fault.
-        let mut value: serde_json::Value = body.json()?;
-        integral_numbers(&mut value);
-        let bare_grid = value.get("info").is_some() && value.get("data").is_some();
-        let req: MapRequest = if bare_grid {
-            let grid: OccupancyGrid = serde_json::from_value(value)
-                .map_err(|e| ApiError::Validation(format!("invalid OccupancyGrid: {e}")))?;
-            MapRequest {
-                occupancy_grid: Some(grid),
-                ..MapRequest::default()
-            }
-        } else {
-            serde_json::from_value::<OccupancyRequest>(value)
-                .map_err(|e| ApiError::Validation(format!("invalid request: {e}")))?
-                .into()
-        };
-        let loaded = req.prepare(&s.limits, None, &req.mask())?;
+        let (bare_grid, loaded) = cpu_bound(|| read_occupancy(&s, &body))?;
         let p = inference::predict_classes(&s.engine, &loaded.prepared, None).await?;
-        let answer = grid_answer(&loaded.map, &p.classes, &loaded.prepared.input.known)?
-            .ok_or_else(|| ApiError::Validation("give `occupancy_grid` or `map_server`".into()))?;
-        let answer = match (bare_grid, answer.occupancy_grid) {
-            (true, Some(g)) => OccupancyAnswer::Grid(g),
-            (_, grid) => OccupancyAnswer::Answer(GridAnswer {
-                occupancy_grid: grid,
-                map_server: answer.map_server,
-            }),
-        };
-        Ok(Answer::new(Json(answer), p.timings))
+        cpu_bound(|| {
+            let answer = grid_answer(&loaded.map, &p.classes, &loaded.prepared.input.known)?
+                .ok_or_else(|| {
+                    ApiError::Validation("give `occupancy_grid` or `map_server`".into())
+                })?;
+            let answer = match (bare_grid, answer.occupancy_grid) {
+                (true, Some(g)) => OccupancyAnswer::Grid(g),
+                (_, grid) => OccupancyAnswer::Answer(GridAnswer {
+                    occupancy_grid: grid,
+                    map_server: answer.map_server,
+                }),
+            };
+            Ok(Answer::new(Json(answer), p.timings))
+        })
     })
     .await
+}
+
+/// An occupancy request's body read and its map prepared; the bool says it was a bare grid.
+/// A bare grid (has `info` and `data`) or a request object is told apart by shape, so that
+/// serde's message names the field at fault.
+fn read_occupancy(s: &SharedState, body: &Body) -> Result<(bool, Loaded), ApiError> {
+    let mut value: serde_json::Value = body.json()?;
+    integral_numbers(&mut value);
+    let bare_grid = value.get("info").is_some() && value.get("data").is_some();
+    let req: MapRequest = if bare_grid {
+        let grid: OccupancyGrid = serde_json::from_value(value)
+            .map_err(|e| ApiError::Validation(format!("invalid OccupancyGrid: {e}")))?;
+        MapRequest {
+            occupancy_grid: Some(grid),
+            ..MapRequest::default()
+        }
+    } else {
+        serde_json::from_value::<OccupancyRequest>(value)
+            .map_err(|e| ApiError::Validation(format!("invalid request: {e}")))?
+            .into()
+    };
+    let loaded = req.prepare(&s.limits, None, &req.mask())?;
+    Ok((bare_grid, loaded))
 }
