@@ -46,16 +46,43 @@ impl MapPredictor for Echo {
     }
 }
 
-fn time<T>(runs: usize, mut f: impl FnMut() -> T) -> [Duration; 3] {
-    let mut t: Vec<Duration> = (0..runs)
-        .map(|_| {
-            let s = Instant::now();
-            std::hint::black_box(f());
-            s.elapsed()
-        })
-        .collect();
+/// p10, median and p90.
+fn quantiles(mut t: Vec<Duration>) -> [Duration; 3] {
     t.sort();
-    [t[runs / 10], t[runs / 2], t[runs * 9 / 10]]
+    let n = t.len();
+    [t[n / 10], t[n / 2], t[n * 9 / 10]]
+}
+
+fn time<T>(runs: usize, mut f: impl FnMut() -> T) -> [Duration; 3] {
+    quantiles(
+        (0..runs)
+            .map(|_| {
+                let s = Instant::now();
+                std::hint::black_box(f());
+                s.elapsed()
+            })
+            .collect(),
+    )
+}
+
+/// Quantiles of each (predictor, batch) over `runs` predicts, after one warm-up each, the cases
+/// alternated run by run so that a noisy neighbour slows them alike.
+fn alternated(
+    runs: usize,
+    cases: &[(&dyn MapPredictor, &[PredictInput])],
+) -> Result<Vec<[Duration; 3]>, PredictError> {
+    for (p, batch) in cases {
+        p.predict(batch)?;
+    }
+    let mut t = vec![Vec::with_capacity(runs); cases.len()];
+    for _ in 0..runs {
+        for ((p, batch), t) in cases.iter().zip(&mut t) {
+            let s = Instant::now();
+            std::hint::black_box(p.predict(batch)?);
+            t.push(s.elapsed());
+        }
+    }
+    Ok(t.into_iter().map(quantiles).collect())
 }
 
 fn row(name: &str, t: [Duration; 3]) {
@@ -183,8 +210,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             std::hint::black_box(once(app.clone()).await);
             t.push(s.elapsed());
         }
-        t.sort();
-        [t[runs / 10], t[runs / 2], t[runs * 9 / 10]]
+        quantiles(t)
     });
     row("whole request, no-op forward (router)", whole);
     prior_against_forward(&tile.known, &prepared.masks[0].visible, &unit, runs)?;
@@ -230,28 +256,13 @@ fn prior_against_forward(
         known: known.to_vec(),
     }];
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-    let (mut a, mut b) = (Vec::with_capacity(runs), Vec::with_capacity(runs));
-    pool.install(|| -> Result<(), PredictError> {
-        with.predict(&input)?;
-        without.predict(&input)?;
-        for _ in 0..runs {
-            let s = Instant::now();
-            std::hint::black_box(with.predict(&input)?);
-            a.push(s.elapsed());
-            let s = Instant::now();
-            std::hint::black_box(without.predict(&input)?);
-            b.push(s.elapsed());
-        }
-        Ok(())
-    })?;
-    a.sort();
-    b.sort();
-    let q = |t: &[Duration]| [t[runs / 10], t[runs / 2], t[runs * 9 / 10]];
-    row("default model predict, nearest prior on", q(&a));
-    row("default model predict, nearest prior off", q(&b));
+    let median = |t: &[Duration; 3]| t[1].as_secs_f64();
+    let t = pool.install(|| alternated(runs, &[(&with, &input), (&without, &input)]))?;
+    row("default model predict, nearest prior on", t[0]);
+    row("default model predict, nearest prior off", t[1]);
     println!(
         "prior on / off, medians: {:.3}",
-        a[runs / 2].as_secs_f64() / b[runs / 2].as_secs_f64()
+        median(&t[0]) / median(&t[1])
     );
     // The noise uncertainty's batch: 8 noisy copies of the tile share its known mask, so
     // the predictor makes their distance transform once. The same batch with each copy's mask
@@ -273,41 +284,19 @@ fn prior_against_forward(
             p
         })
         .collect();
-    let batch_runs = (runs / 8).max(10);
-    let (mut c, mut d, mut e) = (Vec::new(), Vec::new(), Vec::new());
-    pool.install(|| -> Result<(), PredictError> {
-        with.predict(&shared)?;
-        for _ in 0..batch_runs {
-            let s = Instant::now();
-            std::hint::black_box(with.predict(&shared)?);
-            c.push(s.elapsed());
-            let s = Instant::now();
-            std::hint::black_box(with.predict(&apart)?);
-            d.push(s.elapsed());
-            let s = Instant::now();
-            std::hint::black_box(without.predict(&shared)?);
-            e.push(s.elapsed());
-        }
-        Ok(())
+    let t = pool.install(|| {
+        alternated(
+            (runs / 8).max(10),
+            &[(&with, &shared), (&with, &apart), (&without, &shared)],
+        )
     })?;
-    for t in [&mut c, &mut d, &mut e] {
-        t.sort();
-    }
-    let q = |t: &[Duration]| {
-        [
-            t[batch_runs / 10],
-            t[batch_runs / 2],
-            t[batch_runs * 9 / 10],
-        ]
-    };
-    row("8 noisy copies, prior on, one shared transform", q(&c));
-    row("8 copies, masks 1 px apart, prior on, 8 transforms", q(&d));
-    row("8 noisy copies, prior off", q(&e));
-    let m = |t: &[Duration]| t[batch_runs / 2].as_secs_f64();
+    row("8 noisy copies, prior on, one shared transform", t[0]);
+    row("8 copies, masks 1 px apart, prior on, 8 transforms", t[1]);
+    row("8 noisy copies, prior off", t[2]);
     println!(
         "batch of 8, medians: shared / 8 transforms {:.3}, shared / prior off {:.3}",
-        m(&c) / m(&d),
-        m(&c) / m(&e)
+        median(&t[0]) / median(&t[1]),
+        median(&t[0]) / median(&t[2])
     );
     Ok(())
 }

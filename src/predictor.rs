@@ -181,16 +181,14 @@ impl MapPredictor for MaePredictor {
                 // The noise uncertainty's samples of one map share its known mask and sit
                 // side by side in a batch: their distance transform is made once. Each
                 // sample's own (noisy) colours still decide the class it spreads.
-                let mut last: Option<(&[bool], Vec<Option<usize>>)> = None;
-                for (item, out) in batch.iter().zip(prior.chunks_mut(3 * hw)) {
-                    let table = match last.take() {
-                        Some((mask, table)) if mask == item.known.as_slice() => (mask, table),
-                        _ => (item.known.as_slice(), nearest_known(&item.known, size)),
-                    };
-                    nearest::write_prior(out, &table.1, cfg.nearest_prior, |j| {
+                let mut table = Vec::new();
+                for (k, (item, out)) in batch.iter().zip(prior.chunks_mut(3 * hw)).enumerate() {
+                    if k == 0 || batch[k - 1].known != item.known {
+                        table = nearest_known(&item.known, size);
+                    }
+                    nearest::write_prior(out, &table, cfg.nearest_prior, |j| {
                         label_at(item, size, j).slot()
                     });
-                    last = Some(table);
                 }
                 let prior = Tensor::from_vec(prior, img.dims(), dev)?;
                 candle_nn::ops::softmax(&(img + prior)?, 1)?
@@ -340,10 +338,8 @@ mod tests {
                 .map(|i| i % size == 0 || i % size == size - 1)
                 .collect(),
         };
-        let out = MaePredictor::new(mae, "t")
-            .predict(std::slice::from_ref(&input))
-            .unwrap()
-            .remove(0);
+        let p = MaePredictor::new(mae, "t");
+        let out = p.predict(std::slice::from_ref(&input)).unwrap().remove(0);
         for i in 0..hw {
             let x = i % size;
             let want = if x < size / 2 { 0 } else { 2 };
@@ -355,8 +351,6 @@ mod tests {
         }
         // A batch answers each map as it would alone, whether its neighbours share its known
         // mask (noisy copies, whose transform is shared) or not.
-        let mae = Mae::load_dir(dir.path(), &candle_core::Device::Cpu).unwrap();
-        let p = MaePredictor::new(mae, "t");
         let mut noisy = input.clone();
         for v in noisy.pixels.iter_mut().step_by(5) {
             *v = 1.0 - *v;
