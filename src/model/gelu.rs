@@ -2,7 +2,7 @@
 //! calls libm's scalar `erf` per element, which costs ~75 ms per ViT-L forward on 2 cores;
 //! these evaluate erf with a polynomial (Abramowitz & Stegun 7.1.26, |error| < 1.5e-7) and a
 //! polynomial `exp`. The loops that call them live in [`super::simd`], compiled per
-//! instruction-set level. Training uses candle's own GELU, which has a backward pass.
+//! instruction-set level, and the trainer's fused backward uses [`gelu_and_grad`].
 
 /// 1.5 * 2^23: adding it to a float of magnitude below 2^22 rounds that float to the nearest
 /// integer (ties to even) and leaves the integer in the low mantissa bits.
@@ -10,7 +10,7 @@ const SHIFTER: f32 = 12_582_912.0;
 
 /// exp(x) for x <= 0 to ~1e-7 relative error, branch-free so loops over it vectorise.
 #[inline(always)]
-pub(crate) fn exp_neg(x: f32) -> f32 {
+pub fn exp_neg(x: f32) -> f32 {
     // exp(x) for x <= 0: x = n ln2 + r, |r| <= ln2/2, e^r by a degree-6 polynomial.
     // Clamped by compare-select, not `f32::max`, so a NaN stays NaN instead of becoming e^-87.
     let x = if x < -87.0 { -87.0 } else { x };
@@ -30,7 +30,7 @@ pub(crate) fn exp_neg(x: f32) -> f32 {
 }
 
 #[inline(always)]
-pub(crate) fn gelu_one(x: f32) -> f32 {
+pub fn gelu_one(x: f32) -> f32 {
     let z = x.abs() * std::f32::consts::FRAC_1_SQRT_2;
     let t = 1.0 / (1.0 + 0.327_591_1 * z);
     let poly = t
@@ -39,4 +39,21 @@ pub(crate) fn gelu_one(x: f32) -> f32 {
     let erf_abs = 1.0 - poly * exp_neg(-z * z);
     let erf = if x < 0.0 { -erf_abs } else { erf_abs };
     0.5 * x * (1.0 + erf)
+}
+
+/// GELU(x) and its derivative Φ(x) + x φ(x), from one erf and one exp: the trainer's backward
+/// needs both at every MLP activation, and sharing the exp halves its cost.
+#[inline(always)]
+pub fn gelu_and_grad(x: f32) -> (f32, f32) {
+    let z = x.abs() * std::f32::consts::FRAC_1_SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * z);
+    let poly = t
+        * (0.254_829_6
+            + t * (-0.284_496_74 + t * (1.421_413_8 + t * (-1.453_152_1 + t * 1.061_405_4))));
+    let gauss = exp_neg(-z * z);
+    let erf_abs = 1.0 - poly * gauss;
+    let erf = if x < 0.0 { -erf_abs } else { erf_abs };
+    let cdf = 0.5 * (1.0 + erf);
+    // φ(x) = exp(-x²/2) / sqrt(2π).
+    (x * cdf, cdf + x * gauss * 0.398_942_3)
 }

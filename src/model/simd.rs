@@ -18,8 +18,11 @@ const LANES: usize = 16;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Simd(Level);
 
+/// The levels themselves, public only so that [`simd_kernel!`](crate::simd_kernel) can
+/// dispatch on them from other crates; a `Level` cannot be turned back into a [`Simd`].
+#[doc(hidden)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Level {
+pub enum Level {
     Baseline,
     #[cfg(target_arch = "x86_64")]
     Avx2Fma,
@@ -82,6 +85,11 @@ impl Simd {
         v
     }
 
+    #[doc(hidden)]
+    pub fn level(self) -> Level {
+        self.0
+    }
+
     pub fn name(self) -> &'static str {
         match self.0 {
             Level::Baseline => "baseline",
@@ -93,30 +101,49 @@ impl Simd {
     }
 }
 
-/// Defines a `Simd` method that runs one generic body at the level the value names.
+/// Defines `fn $name(simd: Simd, args..)` that runs one generic body at the level `simd` names:
+/// the body is compiled three times (baseline, AVX2+FMA, AVX-512) and the match picks one, so a
+/// kernel is written once and still vectorised at the CPU's width. Exported for the trainer's
+/// kernels, which live with the trainer. The body must be `#[inline(always)]`, so that it is
+/// compiled inside each level's function rather than called at the baseline level.
+#[macro_export]
+macro_rules! simd_kernel {
+    ($(#[$doc:meta])* $vis:vis fn $name:ident => $body:ident ($($arg:ident: $ty:ty),*) $(-> $ret:ty)?) => {
+        $(#[$doc])*
+        #[allow(clippy::too_many_arguments)]
+        $vis fn $name(simd: $crate::model::Simd, $($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx2,fma")]
+            #[allow(clippy::too_many_arguments)]
+            unsafe fn avx2($($arg: $ty),*) $(-> $ret)? {
+                $body($($arg),*)
+            }
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx2,fma,avx512f,avx512bw,avx512dq,avx512vl")]
+            #[allow(clippy::too_many_arguments)]
+            unsafe fn avx512($($arg: $ty),*) $(-> $ret)? {
+                $body($($arg),*)
+            }
+            match simd.level() {
+                $crate::model::simd::Level::Baseline => $body($($arg),*),
+                // SAFETY: a `Simd` naming these levels is only built after the CPU check.
+                #[cfg(target_arch = "x86_64")]
+                $crate::model::simd::Level::Avx2Fma => unsafe { avx2($($arg),*) },
+                #[cfg(target_arch = "x86_64")]
+                $crate::model::simd::Level::Avx512 => unsafe { avx512($($arg),*) },
+            }
+        }
+    };
+}
+
+/// A `Simd` method over a [`simd_kernel!`](crate::simd_kernel) function.
 macro_rules! leveled {
     ($(#[$doc:meta])* $name:ident => $body:ident ($($arg:ident: $ty:ty),*)) => {
         impl Simd {
             $(#[$doc])*
             pub fn $name(self, $($arg: $ty),*) {
-                #[cfg(target_arch = "x86_64")]
-                #[target_feature(enable = "avx2,fma")]
-                unsafe fn avx2($($arg: $ty),*) {
-                    $body($($arg),*)
-                }
-                #[cfg(target_arch = "x86_64")]
-                #[target_feature(enable = "avx2,fma,avx512f,avx512bw,avx512dq,avx512vl")]
-                unsafe fn avx512($($arg: $ty),*) {
-                    $body($($arg),*)
-                }
-                match self.0 {
-                    Level::Baseline => $body($($arg),*),
-                    // SAFETY: these levels are only built after the CPU check (see `Simd`).
-                    #[cfg(target_arch = "x86_64")]
-                    Level::Avx2Fma => unsafe { avx2($($arg),*) },
-                    #[cfg(target_arch = "x86_64")]
-                    Level::Avx512 => unsafe { avx512($($arg),*) },
-                }
+                crate::simd_kernel!(fn run => $body($($arg: $ty),*));
+                run(self, $($arg),*)
             }
         }
     };

@@ -19,7 +19,7 @@ use mapmae_clients::dataset::{Dataset, LoadOptions, Source, Split};
 use mapmae_clients::procgen::{self, GeneratorParams};
 use mapmae_clients::train::augment::Jitter;
 use mapmae_clients::train::{
-    find_checkpoint, Generator, LossLog, Start, TrainConfig, TrainData, Trainer,
+    find_checkpoint, Backend, Generator, LossLog, Start, TrainConfig, TrainData, Trainer,
 };
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -155,6 +155,21 @@ struct Args {
     /// Print a plain log line every this many steps (for logs of non-interactive runs).
     #[arg(long, default_value_t = 10)]
     log_every: u64,
+    /// What runs the updates: the fused CPU step, or candle's autograd (the reference it is
+    /// tested against; slower). A resumed run keeps the backend it started on.
+    #[arg(long, value_enum, default_value = "fused")]
+    backend: BackendArg,
+    /// Shards the fused step cuts each batch into (default: one per thread). The run's
+    /// numbers depend on it, not on the thread count, so a run resumed on another machine
+    /// continues exactly.
+    #[arg(long)]
+    shards: Option<usize>,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum BackendArg {
+    Fused,
+    Reference,
 }
 
 fn source_of(name: &str) -> Result<Source> {
@@ -200,6 +215,12 @@ fn variants(args: &Args, source: Source) -> Vec<LoadOptions> {
 fn training_data(args: &Args, size: usize) -> Result<TrainData> {
     let mut groups = Vec::new();
     if !args.no_real {
+        if !args.data_root.is_dir() {
+            bail!(
+                "--data-root {} is not a directory (it should hold r2v-floorplans/, slam-maps/, ...)",
+                args.data_root.display()
+            );
+        }
         let sources = args
             .sources
             .iter()
@@ -229,6 +250,14 @@ fn training_data(args: &Args, size: usize) -> Result<TrainData> {
                 }
                 *per_source.entry(source.name().to_string()).or_default() += samples.len();
                 group.extend(samples.into_iter().map(|s| s.map));
+            }
+            if group.is_empty() {
+                bail!(
+                    "source `{}` has no training maps under {}: check --data-root, or leave the \
+                     source out of --sources",
+                    source.name(),
+                    args.data_root.display()
+                );
             }
             if size != mapmae::grid::MAP_SIZE {
                 group = group
@@ -324,17 +353,54 @@ fn config(args: &Args) -> Result<TrainConfig> {
     Ok(cfg)
 }
 
+/// Samples per second and the loss, each smoothed over the last steps, for the progress bar.
+#[derive(Default)]
+struct Rate {
+    last: Option<Instant>,
+    per_s: f64,
+    loss: f32,
+}
+
+impl Rate {
+    const KEEP: f64 = 0.9;
+
+    fn tick(&mut self, samples: usize) -> f64 {
+        let now = Instant::now();
+        if let Some(t) = self.last.replace(now) {
+            let r = samples as f64 / (now - t).as_secs_f64().max(1e-9);
+            self.per_s = if self.per_s == 0.0 {
+                r
+            } else {
+                Self::KEEP * self.per_s + (1.0 - Self::KEEP) * r
+            };
+        }
+        self.per_s
+    }
+
+    fn loss(&mut self, loss: f32) -> f32 {
+        let k = Self::KEEP as f32;
+        self.loss = if self.loss == 0.0 {
+            loss
+        } else {
+            k * self.loss + (1.0 - k) * loss
+        };
+        self.loss
+    }
+}
+
 fn main() -> Result<()> {
     let args = Args::parse();
     let device = Device::Cpu;
     let ckpt_dir = args.run_dir.join("checkpoint");
+    // Everything the command line decides is checked, and the data loaded, before the run
+    // directory is touched: a typo must not cost an old run (--fresh) or leave an empty one.
+    let cfg = config(&args)?;
+    let data = training_data(&args, cfg.model.image_size)?;
     if args.fresh && args.run_dir.exists() {
         std::fs::remove_dir_all(&args.run_dir)
             .with_context(|| format!("removing {}", args.run_dir.display()))?;
     }
     std::fs::create_dir_all(&args.run_dir)?;
-    let cfg = config(&args)?;
-    let data = training_data(&args, cfg.model.image_size)?;
     let mut trainer = match find_checkpoint(&ckpt_dir) {
         Some(_) => {
             let t = Trainer::resume_with_schedule(&ckpt_dir, data, &device, cfg.schedule)?;
@@ -356,22 +422,32 @@ fn main() -> Result<()> {
                 Some(dir) => Start::Checkpoint(dir.clone()),
                 None => Start::Scratch,
             };
-            Trainer::new(cfg.clone(), &start, data, &device)?
+            let backend = match args.backend {
+                BackendArg::Reference => Backend::Reference,
+                BackendArg::Fused => match args.shards {
+                    Some(0) => bail!("--shards must be at least 1"),
+                    Some(shards) => Backend::Fused { shards },
+                    None => Backend::fused(),
+                },
+            };
+            Trainer::with_backend(cfg.clone(), &start, data, &device, backend)?
         }
     };
     eprintln!(
-        "model: {} parameters; batch {}, {} steps, peak lr {:e}",
+        "model: {} parameters; batch {}, {} steps, peak lr {:e}; {:?} on {} threads",
         trainer.config().model.parameter_count(),
         cfg.batch_size,
         cfg.schedule.total_steps,
-        cfg.schedule.base_lr
+        cfg.schedule.base_lr,
+        trainer.backend(),
+        rayon::current_num_threads()
     );
     let mut log = LossLog::open(&args.run_dir.join("loss.csv"), trainer.steps_done())?;
     let bar = ProgressBar::new(cfg.schedule.total_steps);
     bar.set_position(trainer.steps_done());
     bar.set_style(
         ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}",
+            "{bar:30} {pos}/{len} steps [{elapsed_precise}, {eta_precise} left] {msg}",
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
@@ -379,12 +455,18 @@ fn main() -> Result<()> {
     let every = Duration::from_secs_f64(args.checkpoint_minutes.max(0.1) * 60.0);
     let mut last_save = Instant::now();
     let mut recent = Vec::new();
+    let mut rate = Rate::default();
     while !trainer.is_done() {
         let s = trainer.step()?;
         log.append(&s, trainer.elapsed_secs())?;
         recent.push(s.loss);
         bar.set_position(s.step);
-        bar.set_message(format!("loss {:.4} lr {:.2e}", s.loss, s.lr));
+        let per_s = rate.tick(cfg.batch_size);
+        bar.set_message(format!(
+            "{per_s:.0} samples/s, loss {:.4}, lr {:.2e}",
+            rate.loss(s.loss),
+            s.lr
+        ));
         if args.log_every > 0 && s.step % args.log_every == 0 {
             let mean = recent.iter().sum::<f32>() / recent.len() as f32;
             recent.clear();

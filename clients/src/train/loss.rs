@@ -151,6 +151,39 @@ pub fn nearest_prior(
     Ok(Some(patchify(&prior, p)?))
 }
 
+/// What the run's objective weighs, from its training config.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Objective {
+    /// Cross-entropy weights of (occupied, free, outside), for class-logit models.
+    pub class_weights: [f32; 3],
+    /// MSE weight of pixels whose target is occupied, for RGB models.
+    pub occupied_weight: f32,
+}
+
+/// The run's objective on a model's `logits`: class-weighted cross-entropy (over the logits
+/// plus the nearest-known prior) for class-logit models, else the MAE loss, wall-weighted when
+/// `occupied_weight` is not 1. The reference the fused step's loss is held to.
+pub fn objective(
+    cfg: &MaeConfig,
+    obj: &Objective,
+    x: &Tensor,
+    logits: &Tensor,
+    visible: &[Vec<usize>],
+) -> Result<Tensor> {
+    if cfg.output.is_class_logits() {
+        let logits = match nearest_prior(cfg, x, visible)? {
+            Some(prior) => (logits + prior)?,
+            None => logits.clone(),
+        };
+        return class_loss(cfg, x, &logits, visible, obj.class_weights);
+    }
+    if obj.occupied_weight == 1.0 {
+        return loss(cfg, x, logits, visible);
+    }
+    let w = occupied_weights(x, obj.occupied_weight)?;
+    loss_weighted(cfg, x, logits, visible, Some(&w))
+}
+
 /// 1 for each masked patch, 0 for each visible one, (B, L); an error when nothing is masked.
 fn masked_patches(
     cfg: &MaeConfig,

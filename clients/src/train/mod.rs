@@ -5,14 +5,16 @@
 pub mod augment;
 pub mod data;
 pub mod error;
+pub mod fused;
 pub mod loss;
 pub mod masks;
 pub mod optim;
 pub mod params;
+pub mod prefetch;
 pub mod schedule;
 pub mod trainer;
 
 pub use data::{Generator, TrainData};
 pub use error::TrainError;
 pub use masks::{FootprintWalk, MaskMix, MaskScheme};
-pub use trainer::{find_checkpoint, LossLog, Start, StepStats, TrainConfig, Trainer};
+pub use trainer::{find_checkpoint, Backend, LossLog, Start, StepStats, TrainConfig, Trainer};

@@ -2,30 +2,36 @@
 //! (run seed, step), checkpoints that hold everything a resumed run needs to continue the
 //! interrupted one exactly, and the export of the Hugging Face layout the server loads.
 //!
-//! The model is rebuilt from the VarMap for every step: `Mae::new` fuses query/key/value into
-//! one matrix by concatenation, a copy that would not see the optimiser's in-place updates.
-//! Rebuilding costs a few concatenations, nothing next to a forward pass.
+//! The updates run on the fused step by default, candle's autograd when asked (the reference;
+//! see [`Backend`]); batches are made ahead on a thread of their own.
 
 use std::fs::OpenOptions;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
+use std::sync::Arc;
+
+use candle_core::{Device, Tensor};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::data::{normalised_chw, TrainData};
 use super::error::{Result, TrainError};
-use super::loss::{class_loss, loss, loss_weighted, nearest_prior, occupied_weights};
+use super::fused::Prepared;
+use super::loss::{objective, Objective};
 use super::masks::MaskMix;
-use super::optim::{AdamW, AdamWConfig};
+use super::optim::AdamWConfig;
 use super::params;
+use super::prefetch::Prefetch;
 use super::schedule::LrSchedule;
 use mapmae::grid::PatchGrid;
 use mapmae::model::{weights, Mae, MaeConfig, Mode};
+
+mod engine;
+pub use engine::Backend;
+use engine::Engine;
 
 /// Everything that decides a run besides its data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -76,6 +82,14 @@ impl TrainConfig {
             masks: MaskMix::default(),
             occupied_weight: 1.0,
             class_weights: unit_class_weights(),
+        }
+    }
+
+    /// What the loss weighs.
+    pub fn objective(&self) -> Objective {
+        Objective {
+            class_weights: self.class_weights,
+            occupied_weight: self.occupied_weight,
         }
     }
 
@@ -131,6 +145,9 @@ pub const STATE_FILE: &str = "trainer_state.json";
 pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
 const STATE_FORMAT: &str = "mapmae-trainer-v1";
 
+/// Batches made ahead of the one being trained on.
+const PREFETCH_DEPTH: usize = 2;
+
 #[derive(Debug, Serialize, Deserialize)]
 struct TrainerState {
     format: String,
@@ -143,26 +160,36 @@ struct TrainerState {
     rng: String,
     started_from: Option<String>,
     config: TrainConfig,
+    /// What ran the updates; a resumed run continues on the same, so it continues exactly.
+    #[serde(default = "Backend::before_recorded")]
+    backend: Backend,
 }
 
 pub struct Trainer {
     cfg: TrainConfig,
-    varmap: VarMap,
-    opt: AdamW,
+    engine: Engine,
     step: u64,
     elapsed_before: f64,
     since: Instant,
-    data: TrainData,
+    data: Arc<TrainData>,
     device: Device,
     started_from: Option<String>,
+    prefetch: Option<Prefetch<Prepared>>,
 }
 
 impl Trainer {
-    pub fn new(
+    /// A new run on the fused step, one shard per thread.
+    pub fn new(cfg: TrainConfig, start: &Start, data: TrainData, device: &Device) -> Result<Self> {
+        Self::with_backend(cfg, start, data, device, Backend::fused())
+    }
+
+    /// A new run on `backend`.
+    pub fn with_backend(
         mut cfg: TrainConfig,
         start: &Start,
         data: TrainData,
         device: &Device,
+        backend: Backend,
     ) -> Result<Self> {
         let (tensors, started_from) = match start {
             Start::Scratch => {
@@ -176,11 +203,22 @@ impl Trainer {
                 (t, Some(dir.display().to_string()))
             }
         };
-        Self::assemble(cfg, &tensors, data, device, 0, 0.0, started_from, None)
+        Self::assemble(
+            cfg,
+            &tensors,
+            data,
+            device,
+            backend,
+            0,
+            0.0,
+            started_from,
+            None,
+        )
     }
 
     /// Continues the run saved in `dir` (or in its `.old` twin when a save was interrupted
-    /// mid-swap). `data` must be the interrupted run's (checked by fingerprint).
+    /// mid-swap) on the backend it ran on. `data` must be the interrupted run's (checked by
+    /// fingerprint).
     pub fn resume(dir: &Path, data: TrainData, device: &Device) -> Result<Self> {
         Self::resume_inner(dir, data, device, None)
     }
@@ -252,6 +290,7 @@ impl Trainer {
             &tensors,
             data,
             device,
+            state.backend,
             state.step,
             state.elapsed_secs,
             state.started_from,
@@ -266,6 +305,7 @@ impl Trainer {
         tensors: &std::collections::HashMap<String, Tensor>,
         data: TrainData,
         device: &Device,
+        backend: Backend,
         step: u64,
         elapsed_before: f64,
         started_from: Option<String>,
@@ -283,26 +323,29 @@ impl Trainer {
                 )))
             }
         })?;
-        let varmap = params::varmap_from(&cfg.model, tensors, device)?;
-        let mut opt = AdamW::new(params::optimised(&varmap)?, cfg.adamw)?;
+        let mut engine = Engine::new(backend, &cfg, tensors, device)?;
         if let Some((m, steps, path)) = moments {
-            opt.load_state(m, steps, path)?;
+            engine.load_moments(m, steps, path)?;
         }
         Ok(Trainer {
             cfg,
-            varmap,
-            opt,
+            engine,
             step,
             elapsed_before,
             since: Instant::now(),
-            data,
+            data: Arc::new(data),
             device: device.clone(),
             started_from,
+            prefetch: None,
         })
     }
 
     pub fn config(&self) -> &TrainConfig {
         &self.cfg
+    }
+
+    pub fn backend(&self) -> Backend {
+        self.engine.backend()
     }
 
     /// Updates done so far.
@@ -319,90 +362,59 @@ impl Trainer {
         self.elapsed_before + self.since.elapsed().as_secs_f64()
     }
 
-    pub fn varmap(&self) -> &VarMap {
-        &self.varmap
+    /// Every tensor of the model under its hub name (copies of the current weights).
+    pub fn tensors(&self) -> Result<std::collections::HashMap<String, Tensor>> {
+        self.engine.tensors()
     }
 
     /// The model on the current weights.
     pub fn model(&self, mode: Mode) -> Result<Mae> {
-        let vb = VarBuilder::from_varmap(&self.varmap, DType::F32, &self.device);
-        Ok(Mae::new(self.cfg.model.clone(), vb, mode)?)
+        self.engine.model(&self.cfg, mode, &self.device)
     }
 
     /// The batch of update `step`: normalised pixels (B, 3, H, W) and each sample's visible
     /// patches. ChaCha8 seeded with the run seed, stream `step + 1` (stream 0 is the
     /// initialisation's), so any step's batch can be rebuilt without replaying the run.
     pub fn batch(&self, step: u64) -> Result<(Tensor, Vec<Vec<usize>>)> {
-        let mut rng = ChaCha8Rng::seed_from_u64(self.cfg.seed);
-        rng.set_stream(step.wrapping_add(1));
+        let (pixels, visible) = draw_batch(&self.cfg, &self.data, step)?;
         let m = &self.cfg.model;
-        let grid = PatchGrid {
-            cols: m.grid(),
-            rows: m.grid(),
-            patch: m.patch_size,
-        };
-        let b = self.cfg.batch_size;
-        let mut pixels = Vec::with_capacity(b * 3 * m.image_size * m.image_size);
-        let mut visible = Vec::with_capacity(b);
-        for _ in 0..b {
-            let map = self.data.draw(&mut rng)?;
-            pixels.extend(normalised_chw(&map));
-            visible.push(self.cfg.masks.draw_visible(&grid, &mut rng)?);
-        }
-        let x = Tensor::from_vec(pixels, (b, 3, m.image_size, m.image_size), &self.device)?;
-        Ok((x, visible))
+        let shape = (visible.len(), m.num_channels, m.image_size, m.image_size);
+        Ok((Tensor::from_vec(pixels, shape, &self.device)?, visible))
     }
 
-    /// The MAE loss of the current weights on a batch, without updating (monitoring, tests).
+    /// The loss of the current weights on a batch, without updating (monitoring, tests).
     pub fn loss_on(&self, x: &Tensor, visible: &[Vec<usize>]) -> Result<f32> {
         let model = self.model(Mode::Inference)?;
         let logits = model.forward(x, visible)?;
-        Ok(self
-            .objective(&model, x, &logits, visible)?
-            .to_scalar::<f32>()?)
+        let cfg = model.config();
+        Ok(objective(cfg, &self.cfg.objective(), x, &logits, visible)?.to_scalar::<f32>()?)
     }
 
-    /// The run's objective: class-weighted cross-entropy for class-logit models, else the MAE
-    /// loss, wall-weighted when `occupied_weight` is not 1.
-    fn objective(
-        &self,
-        model: &Mae,
-        x: &Tensor,
-        logits: &Tensor,
-        visible: &[Vec<usize>],
-    ) -> Result<Tensor> {
-        if model.config().output.is_class_logits() {
-            let cfg = model.config();
-            let logits = match nearest_prior(cfg, x, visible)? {
-                Some(prior) => (logits + prior)?,
-                None => logits.clone(),
-            };
-            return class_loss(cfg, x, &logits, visible, self.cfg.class_weights);
+    /// The prepared batch of the current step, from the prefetch thread (started, or restarted
+    /// after a jump in steps, on demand).
+    fn next_batch(&mut self) -> Result<Prepared> {
+        if self.prefetch.as_ref().map(Prefetch::next_step) != Some(self.step) {
+            let (cfg, data) = (self.cfg.clone(), self.data.clone());
+            self.prefetch = Some(Prefetch::start(self.step, PREFETCH_DEPTH, move |step| {
+                let (pixels, visible) = draw_batch(&cfg, &data, step)?;
+                Prepared::new(&cfg.model, &cfg.objective(), pixels, visible)
+            }));
         }
-        if self.cfg.occupied_weight == 1.0 {
-            return loss(model.config(), x, logits, visible);
-        }
-        let w = occupied_weights(x, self.cfg.occupied_weight)?;
-        loss_weighted(model.config(), x, logits, visible, Some(&w))
+        let p = self.prefetch.as_mut().expect("started above");
+        p.take(self.step)
     }
 
     /// One update on the batch of the current step.
     pub fn step(&mut self) -> Result<StepStats> {
         let lr = self.cfg.schedule.lr(self.step);
-        let (x, visible) = self.batch(self.step)?;
-        let model = self.model(Mode::Training)?;
-        let logits = model.forward(&x, &visible)?;
-        let loss = self.objective(&model, &x, &logits, &visible)?;
-        let value = loss.to_scalar::<f32>()?;
+        let batch = self.next_batch()?;
+        let value = self.engine.step(&self.cfg, &batch, lr, &self.device)?;
         if !value.is_finite() {
             return Err(TrainError::Diverged {
                 step: self.step,
                 loss: value,
             });
         }
-        let grads = loss.backward()?;
-        self.opt.set_lr(lr);
-        self.opt.step(&grads)?;
         self.step += 1;
         Ok(StepStats {
             step: self.step,
@@ -413,7 +425,7 @@ impl Trainer {
 
     /// `config.json` + `model.safetensors` in the hub layout (what the server loads).
     pub fn export(&self, dir: &Path) -> Result<()> {
-        weights::save_checkpoint(dir, &self.cfg.model, &params::export(&self.varmap)?)?;
+        weights::save_checkpoint(dir, &self.cfg.model, &self.engine.tensors()?)?;
         Ok(())
     }
 
@@ -426,11 +438,11 @@ impl Trainer {
             std::fs::remove_dir_all(&partial).map_err(|e| TrainError::io(&partial, e))?;
         }
         self.export(&partial)?;
-        candle_core::safetensors::save(&self.opt.state_tensors(), partial.join(OPTIMIZER_FILE))?;
+        candle_core::safetensors::save(&self.engine.moments()?, partial.join(OPTIMIZER_FILE))?;
         let state = TrainerState {
             format: STATE_FORMAT.into(),
             step: self.step,
-            optimizer_steps: self.opt.steps(),
+            optimizer_steps: self.engine.optimizer_steps(),
             elapsed_secs: self.elapsed_secs(),
             data_fingerprint: self.data.fingerprint(),
             rng: format!(
@@ -439,6 +451,7 @@ impl Trainer {
             ),
             started_from: self.started_from.clone(),
             config: self.cfg.clone(),
+            backend: self.engine.backend(),
         };
         let text =
             serde_json::to_string_pretty(&state).map_err(|e| TrainError::Invalid(e.to_string()))?;
@@ -456,6 +469,31 @@ impl Trainer {
         }
         Ok(())
     }
+}
+
+/// The pixels and visible sets of update `step`'s batch (see [`Trainer::batch`]).
+fn draw_batch(
+    cfg: &TrainConfig,
+    data: &TrainData,
+    step: u64,
+) -> Result<(Vec<f32>, Vec<Vec<usize>>)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    rng.set_stream(step.wrapping_add(1));
+    let m = &cfg.model;
+    let grid = PatchGrid {
+        cols: m.grid(),
+        rows: m.grid(),
+        patch: m.patch_size,
+    };
+    let b = cfg.batch_size;
+    let mut pixels = Vec::with_capacity(b * 3 * m.image_size * m.image_size);
+    let mut visible = Vec::with_capacity(b);
+    for _ in 0..b {
+        let map = data.draw(&mut rng)?;
+        pixels.extend(normalised_chw(&map));
+        visible.push(cfg.masks.draw_visible(&grid, &mut rng)?);
+    }
+    Ok((pixels, visible))
 }
 
 fn sibling(dir: &Path, suffix: &str) -> PathBuf {
@@ -520,7 +558,7 @@ impl LossLog {
     pub fn append(&mut self, s: &StepStats, elapsed_secs: f64) -> Result<()> {
         writeln!(
             self.file,
-            "{},{},{:.6e},{:.1}",
+            "{},{},{:.6e},{:.3}",
             s.step, s.loss, s.lr, elapsed_secs
         )
         .map_err(|e| TrainError::io(&self.path, e))

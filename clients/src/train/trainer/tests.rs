@@ -9,6 +9,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::*;
 use crate::train::data::Generator;
+use crate::train::loss::{class_loss, loss, loss_weighted, occupied_weights};
 use mapmae::grid::{Class, ClassMap};
 
 /// A walled rectangular room with one inner wall and a door, on an outside background.
@@ -144,10 +145,10 @@ fn export_reloads_to_identical_outputs_and_modes_agree() {
 fn position_tables_are_not_trained() {
     let dev = Device::Cpu;
     let mut t = Trainer::new(tiny_config(5), &Start::Scratch, tiny_data(false), &dev).unwrap();
-    let before = params::export(t.varmap()).unwrap();
+    let before = t.tensors().unwrap();
     t.step().unwrap();
     t.step().unwrap();
-    let after = params::export(t.varmap()).unwrap();
+    let after = t.tensors().unwrap();
     for name in params::FIXED_TABLES {
         assert_eq!(
             max_abs_diff(&before[name], &after[name]),
@@ -183,10 +184,7 @@ fn resume_continues_the_interrupted_run_exactly() {
     assert_eq!(resumed.steps_done(), 3);
     losses.extend((0..3).map(|_| resumed.step().unwrap().loss));
     assert_eq!(losses, reference);
-    let (a, b) = (
-        params::export(straight.varmap()).unwrap(),
-        params::export(resumed.varmap()).unwrap(),
-    );
+    let (a, b) = (straight.tensors().unwrap(), resumed.tensors().unwrap());
     for (name, t) in &a {
         assert_eq!(
             max_abs_diff(t, &b[name]),
