@@ -4,49 +4,59 @@
 //! starts from the baseline instead of from a blank map.
 
 /// For each pixel, the index of the nearest known pixel (exact Euclidean distance transform,
-/// Felzenszwalb-Huttenlocher, two 1-D passes), or None when nothing is known.
+/// Felzenszwalb-Huttenlocher, two 1-D passes), or None when nothing is known. Ties go to the
+/// pixel above in a column, and to the earlier parabola of the row's lower envelope.
 pub fn nearest_known(known: &[bool], size: usize) -> Vec<Option<usize>> {
-    const INF: i64 = i64::MAX / 4;
-    // Pass 1: per column, nearest known row.
-    let mut col_near = vec![INF; size * size]; // row index of nearest known in the column
-    for x in 0..size {
-        let mut last = INF;
-        for y in 0..size {
-            if known[y * size + x] {
-                last = y as i64;
+    const NONE: i64 = i64::MAX / 4;
+    // Pass 1: per column, the nearest known row, swept a whole row at a time (the image is
+    // row-major): down for the last known row above, then up for the next one below.
+    let mut col_near = vec![NONE; size * size];
+    let mut last = vec![NONE; size];
+    for y in 0..size {
+        let (k, row) = (
+            &known[y * size..(y + 1) * size],
+            &mut col_near[y * size..(y + 1) * size],
+        );
+        for ((l, &kn), c) in last.iter_mut().zip(k).zip(row.iter_mut()) {
+            if kn {
+                *l = y as i64;
             }
-            col_near[y * size + x] = last;
+            *c = *l;
         }
-        let mut next = INF;
-        for y in (0..size).rev() {
-            if known[y * size + x] {
-                next = y as i64;
+    }
+    let next = &mut last;
+    next.fill(NONE);
+    for y in (0..size).rev() {
+        let yy = y as i64;
+        let (k, row) = (
+            &known[y * size..(y + 1) * size],
+            &mut col_near[y * size..(y + 1) * size],
+        );
+        for ((n, &kn), c) in next.iter_mut().zip(k).zip(row.iter_mut()) {
+            if kn {
+                *n = yy;
             }
-            let yy = y as i64;
-            let cur = col_near[y * size + x];
-            let pick = if cur == INF || (next != INF && (next - yy).abs() < (yy - cur).abs()) {
-                next
-            } else {
-                cur
-            };
-            col_near[y * size + x] = pick;
+            if *c == NONE || (*n != NONE && (*n - yy).abs() < (yy - *c).abs()) {
+                *c = *n;
+            }
         }
     }
     // Pass 2: per row, lower envelope of parabolas f(x') + (x - x')^2.
     let mut out = vec![None; size * size];
     let mut v = vec![0usize; size];
     let mut z = vec![0f64; size + 1];
+    let mut f = vec![0i64; size];
+    let mut sites = Vec::with_capacity(size);
     for y in 0..size {
-        let f = |x: usize| -> i64 {
-            let r = col_near[y * size + x];
-            if r == INF {
-                INF
-            } else {
+        let row = &col_near[y * size..(y + 1) * size];
+        sites.clear();
+        for (x, (&r, fx)) in row.iter().zip(f.iter_mut()).enumerate() {
+            if r != NONE {
                 let d = r - y as i64;
-                d * d
+                *fx = d * d;
+                sites.push(x);
             }
-        };
-        let sites: Vec<usize> = (0..size).filter(|&x| f(x) < INF).collect();
+        }
         if sites.is_empty() {
             continue;
         }
@@ -57,7 +67,7 @@ pub fn nearest_known(known: &[bool], size: usize) -> Vec<Option<usize>> {
         for &q in &sites[1..] {
             loop {
                 let p = v[k];
-                let s = ((f(q) + (q * q) as i64) - (f(p) + (p * p) as i64)) as f64
+                let s = ((f[q] + (q * q) as i64) - (f[p] + (p * p) as i64)) as f64
                     / (2.0 * (q as f64 - p as f64));
                 if s <= z[k] && k > 0 {
                     k -= 1;
@@ -77,13 +87,12 @@ pub fn nearest_known(known: &[bool], size: usize) -> Vec<Option<usize>> {
             }
         }
         let mut k = 0usize;
-        for x in 0..size {
+        for (x, o) in out[y * size..(y + 1) * size].iter_mut().enumerate() {
             while z[k + 1] < x as f64 {
                 k += 1;
             }
             let sx = v[k];
-            let sy = col_near[y * size + sx] as usize;
-            out[y * size + x] = Some(sy * size + sx);
+            *o = Some(row[sx] as usize * size + sx);
         }
     }
     out

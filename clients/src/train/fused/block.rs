@@ -128,8 +128,8 @@ pub struct BlockActs {
     probs: Vec<f32>,
     att: Vec<f32>,
     norm2: NormActs,
-    /// fc1's output plus bias, before the GELU.
-    pre: Vec<f32>,
+    /// GELU' at fc1's output plus bias.
+    dgelu: Vec<f32>,
     act: Vec<f32>,
 }
 
@@ -165,16 +165,16 @@ impl BlockActs {
         gemm::forward(x, att, &p[at.out.w..at.out.w + w * w], (n, w, w), true);
         bias_add(simd, x, &p[at.out.b..at.out.b + w]);
         self.norm2.forward(simd, p, at.norm2, x, eps);
-        let pre = grown(&mut self.pre, n * f);
+        let dgelu = grown(&mut self.dgelu, n * f);
         gemm::forward(
-            pre,
+            dgelu,
             self.norm2.output(n * w),
             &p[at.fc1.w..at.fc1.w + f * w],
             (n, w, f),
             false,
         );
         let act = grown(&mut self.act, n * f);
-        bias_gelu_forward(simd, pre, act, &p[at.fc1.b..at.fc1.b + f]);
+        bias_gelu_forward(simd, dgelu, act, &p[at.fc1.b..at.fc1.b + f]);
         gemm::forward(x, act, &p[at.fc2.w..at.fc2.w + w * f], (n, f, w), true);
         bias_add(simd, x, &p[at.fc2.b..at.fc2.b + w]);
     }
@@ -200,7 +200,7 @@ impl BlockActs {
         gelu_backward(
             simd,
             dmid,
-            &self.pre[..n * f],
+            &self.dgelu[..n * f],
             &mut grads[at.fc1.b..at.fc1.b + f],
         );
         let dh = grown(&mut s.dh, n * w);

@@ -4,7 +4,7 @@
 //! inference kernels do. Reductions keep [`LANES`] independent accumulators so the compiler
 //! may vectorise them (one float accumulator has to stay in order).
 
-use mapmae::model::gelu::{exp_neg, gelu_and_grad, gelu_one};
+use mapmae::model::gelu::{exp_neg, gelu_and_grad};
 
 const LANES: usize = 16;
 
@@ -117,22 +117,24 @@ fn ln_bwd_body(
 
 #[inline(always)]
 fn bias_gelu_fwd_body(a: &mut [f32], out: &mut [f32], bias: &[f32]) {
+    // `a` becomes GELU'(a + bias): the backward needs only the derivative, and computing it
+    // here, where erf and exp are evaluated anyway, saves evaluating them again there.
     let w = bias.len();
     for (ar, or) in a.chunks_exact_mut(w).zip(out.chunks_exact_mut(w)) {
         for ((x, o), &b) in ar.iter_mut().zip(or.iter_mut()).zip(bias) {
-            let v = *x + b;
-            *x = v;
-            *o = gelu_one(v);
+            let (g, dg) = gelu_and_grad(*x + b);
+            *o = g;
+            *x = dg;
         }
     }
 }
 
 #[inline(always)]
-fn gelu_bwd_body(d: &mut [f32], a: &[f32], db: &mut [f32]) {
+fn gelu_bwd_body(d: &mut [f32], dgelu: &[f32], db: &mut [f32]) {
     let w = db.len();
-    for (dr, ar) in d.chunks_exact_mut(w).zip(a.chunks_exact(w)) {
-        for ((dv, &x), dbv) in dr.iter_mut().zip(ar).zip(db.iter_mut()) {
-            let v = *dv * gelu_and_grad(x).1;
+    for (dr, gr) in d.chunks_exact_mut(w).zip(dgelu.chunks_exact(w)) {
+        for ((dv, &g), dbv) in dr.iter_mut().zip(gr).zip(db.iter_mut()) {
+            let v = *dv * g;
             *dv = v;
             *dbv += v;
         }
@@ -218,8 +220,67 @@ pub fn ln_pos(x: f32) -> f32 {
     e as f32 * std::f32::consts::LN_2 + series
 }
 
+/// [`class_nll_body`] on `LANES` pixels from `first`: the three interleaved slots are first
+/// split into one array per slot, so every step after that runs across the lanes.
 #[inline(always)]
-#[allow(clippy::needless_range_loop)] // k = base + i indexes three arrays
+#[allow(clippy::needless_range_loop)] // i indexes the per-slot lane arrays in step
+fn class_nll_lanes(
+    z: &[f32],
+    prior: &[f32],
+    target: &[u8],
+    weights: &[f32; 3],
+    scale: f32,
+    dz: &mut [f32],
+    first: usize,
+    acc: &mut [f32; LANES],
+) {
+    let mut v = [[0f32; LANES]; 3];
+    let z = &z[3 * first..3 * (first + LANES)];
+    let pr = &prior[3 * first..3 * (first + LANES)];
+    let t = &target[first..first + LANES];
+    for i in 0..LANES {
+        for c in 0..3 {
+            v[c][i] = z[3 * i + c] + pr[3 * i + c];
+        }
+    }
+    let mut g = [[0f32; LANES]; 3];
+    for i in 0..LANES {
+        let (a, b, c) = (v[0][i], v[1][i], v[2][i]);
+        let m = if a > b { a } else { b };
+        let m = if c > m { c } else { m };
+        let (ea, eb, ec) = (exp_neg(a - m), exp_neg(b - m), exp_neg(c - m));
+        let sum = ea + eb + ec;
+        let inv = 1.0 / sum;
+        let (t0, t1) = (t[i] == 0, t[i] == 1);
+        let zt = if t0 {
+            a
+        } else if t1 {
+            b
+        } else {
+            c
+        };
+        let w = if t0 {
+            weights[0]
+        } else if t1 {
+            weights[1]
+        } else {
+            weights[2]
+        };
+        acc[i] += w * (ln_pos(sum) + m - zt);
+        let ws = w * scale;
+        g[0][i] = ws * (ea * inv - t0 as u8 as f32);
+        g[1][i] = ws * (eb * inv - t1 as u8 as f32);
+        g[2][i] = ws * (ec * inv - (!t0 && !t1) as u8 as f32);
+    }
+    let dz = &mut dz[3 * first..3 * (first + LANES)];
+    for i in 0..LANES {
+        for c in 0..3 {
+            dz[3 * i + c] = g[c][i];
+        }
+    }
+}
+
+#[inline(always)]
 fn class_nll_body(
     z: &[f32],
     prior: &[f32],
@@ -230,64 +291,29 @@ fn class_nll_body(
 ) -> f32 {
     // Per pixel: logits z + prior over 3 slots, target slot t, weight w_t; the NLL
     // -log softmax_t and its gradient w_t (softmax - onehot_t) * scale.
-    let mut acc = [0f32; LANES];
     let n = target.len();
+    let mut acc = [0f32; LANES];
     let full = n - n % LANES;
-    let pixel = |k: usize| -> (f32, [f32; 3]) {
-        let (a, b, c) = (
-            z[3 * k] + prior[3 * k],
-            z[3 * k + 1] + prior[3 * k + 1],
-            z[3 * k + 2] + prior[3 * k + 2],
+    for first in (0..full).step_by(LANES) {
+        class_nll_lanes(z, prior, target, weights, scale, dz, first, &mut acc);
+    }
+    let mut s: f32 = acc.iter().sum();
+    if full < n {
+        // The remainder through the same lane code, on zero-padded copies.
+        let rest = n - full;
+        let (mut zp, mut pp, mut tp, mut gp) = (
+            [0f32; 3 * LANES],
+            [0f32; 3 * LANES],
+            [1u8; LANES],
+            [0f32; 3 * LANES],
         );
-        let t = target[k];
-        let m = if a > b { a } else { b };
-        let m = if c > m { c } else { m };
-        let (ea, eb, ec) = (exp_neg(a - m), exp_neg(b - m), exp_neg(c - m));
-        let sum = ea + eb + ec;
-        let inv = 1.0 / sum;
-        let zt = if t == 0 {
-            a
-        } else if t == 1 {
-            b
-        } else {
-            c
-        };
-        let w = if t == 0 {
-            weights[0]
-        } else if t == 1 {
-            weights[1]
-        } else {
-            weights[2]
-        };
-        let nll = ln_pos(sum) + m - zt;
-        let ws = w * scale;
-        let g = [
-            ws * (ea * inv - (t == 0) as u8 as f32),
-            ws * (eb * inv - (t == 1) as u8 as f32),
-            ws * (ec * inv - (t == 2) as u8 as f32),
-        ];
-        (w * nll, g)
-    };
-    for base in (0..full).step_by(LANES) {
-        for i in 0..LANES {
-            let k = base + i;
-            let (l, g) = pixel(k);
-            acc[i] += l;
-            dz[3 * k] = g[0];
-            dz[3 * k + 1] = g[1];
-            dz[3 * k + 2] = g[2];
-        }
-    }
-    let mut s = 0f32;
-    for k in full..n {
-        let (l, g) = pixel(k);
-        s += l;
-        dz[3 * k] = g[0];
-        dz[3 * k + 1] = g[1];
-        dz[3 * k + 2] = g[2];
-    }
-    for v in acc {
-        s += v;
+        zp[..3 * rest].copy_from_slice(&z[3 * full..]);
+        pp[..3 * rest].copy_from_slice(&prior[3 * full..]);
+        tp[..rest].copy_from_slice(&target[full..]);
+        let mut tail = [0f32; LANES];
+        class_nll_lanes(&zp, &pp, &tp, weights, scale, &mut gp, 0, &mut tail);
+        s += tail[..rest].iter().sum::<f32>();
+        dz[3 * full..].copy_from_slice(&gp[..3 * rest]);
     }
     s
 }
@@ -328,12 +354,13 @@ mapmae::simd_kernel!(
     pub fn ln_backward => ln_bwd_body(dy: &[f32], xhat: &[f32], rstd: &[f32], g: &[f32], dx: &mut [f32], dg: &mut [f32], db: &mut [f32])
 );
 mapmae::simd_kernel!(
-    /// `a += bias` (kept: the backward needs the pre-activation) and `out = GELU(a)`.
+    /// `out = GELU(a + bias)`, and `a := GELU'(a + bias)` for the backward.
     pub fn bias_gelu_forward => bias_gelu_fwd_body(a: &mut [f32], out: &mut [f32], bias: &[f32])
 );
 mapmae::simd_kernel!(
-    /// `d *= GELU'(a)` in place, and the bias gradient `db += sum over rows of d`.
-    pub fn gelu_backward => gelu_bwd_body(d: &mut [f32], a: &[f32], db: &mut [f32])
+    /// `d *= dgelu` (the derivative [`bias_gelu_forward`] left) in place, and the bias
+    /// gradient `db += sum over rows of d`.
+    pub fn gelu_backward => gelu_bwd_body(d: &mut [f32], dgelu: &[f32], db: &mut [f32])
 );
 mapmae::simd_kernel!(
     /// `dst += sum over rows of src` (a bias gradient).
@@ -369,6 +396,7 @@ mapmae::simd_kernel!(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mapmae::model::gelu::gelu_one;
     use mapmae::model::Simd;
 
     fn each_level(check: impl Fn(Simd)) {
@@ -443,10 +471,19 @@ mod tests {
                 }
             }
             let a: Vec<f32> = (-300..300).map(|i| i as f32 * 0.02).collect();
+            let bias = vec![0.1f32; a.len()];
+            let (mut pre, mut act) = (a.clone(), vec![0f32; a.len()]);
+            bias_gelu_forward(simd, &mut pre, &mut act, &bias);
             let mut d = vec![1f32; a.len()];
             let mut db = vec![0f32; a.len()];
-            gelu_backward(simd, &mut d, &a, &mut db);
+            gelu_backward(simd, &mut d, &pre, &mut db);
             for (i, &x) in a.iter().enumerate() {
+                let x = x + 0.1;
+                assert!(
+                    (act[i] - gelu_one(x)).abs() < 1e-6,
+                    "{} gelu at {x}",
+                    simd.name()
+                );
                 let num = (gelu_one(x + 1e-3) as f64 - gelu_one(x - 1e-3) as f64) / 2e-3;
                 assert!(
                     (num - d[i] as f64).abs() < 1e-3,

@@ -109,26 +109,43 @@ impl Targets {
                 rows: cfg.grid(),
                 patch: p,
             };
-            let mut slots = Vec::with_capacity(visible.len() * l * pp);
-            let mut prior =
-                (cfg.nearest_prior != 0.0).then(|| Vec::with_capacity(visible.len() * l * pd));
-            for ((px, set), hid) in pixels.chunks(3 * hw).zip(visible).zip(&hidden) {
-                let plane: Vec<f32> = (0..hw).map(|j| slot(px, hw, j) as f32).collect();
-                let patched = patchified(&plane, 1, s, p);
-                for (j, row) in patched.chunks(pp).enumerate() {
-                    for &v in row {
-                        slots.push(v as u8);
-                        if hid[j] {
-                            den += w[v as usize] as f64;
+            let b = visible.len();
+            // Only hidden patches are read by the loss; the visible ones stay zero.
+            let mut slots = vec![0u8; b * l * pp];
+            let mut prior = (cfg.nearest_prior != 0.0).then(|| vec![0f32; b * l * pd]);
+            let mut plane = vec![0u8; hw];
+            for (i, ((px, set), hid)) in pixels.chunks(3 * hw).zip(visible).zip(&hidden).enumerate()
+            {
+                for (j, v) in plane.iter_mut().enumerate() {
+                    *v = slot(px, hw, j) as u8;
+                }
+                let near = match prior {
+                    Some(_) => {
+                        let known = patch_region(&grid, set.iter().copied())
+                            .map_err(|e| TrainError::Invalid(e.to_string()))?;
+                        Some(nearest::nearest_known(&known, s))
+                    }
+                    None => None,
+                };
+                for j in (0..l).filter(|&j| hid[j]) {
+                    let (pr, pc) = (j / cfg.grid(), j % cfg.grid());
+                    let at = (i * l + j) * pp;
+                    for r in 0..p {
+                        let src_row = (pr * p + r) * s + pc * p;
+                        let dst_row = at + r * p;
+                        let row = &plane[src_row..src_row + p];
+                        slots[dst_row..dst_row + p].copy_from_slice(row);
+                        den += row.iter().map(|&t| w[t as usize] as f64).sum::<f64>();
+                        if let (Some(prior), Some(near)) = (prior.as_mut(), near.as_ref()) {
+                            let cells = &mut prior[dst_row * 3..(dst_row + p) * 3];
+                            for (c, n) in cells.chunks_exact_mut(3).zip(&near[src_row..src_row + p])
+                            {
+                                if let Some(src) = *n {
+                                    c[plane[src] as usize] = cfg.nearest_prior;
+                                }
+                            }
                         }
                     }
-                }
-                if let Some(prior) = prior.as_mut() {
-                    let known = patch_region(&grid, set.iter().copied())
-                        .map_err(|e| TrainError::Invalid(e.to_string()))?;
-                    let logits =
-                        nearest::prior_logits(&known, s, cfg.nearest_prior, |j| slot(px, hw, j));
-                    prior.extend(patchified(&logits, 3, s, p));
                 }
             }
             Targets::Classes {
