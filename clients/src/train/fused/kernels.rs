@@ -223,7 +223,7 @@ pub fn ln_pos(x: f32) -> f32 {
 /// [`class_nll_body`] on `LANES` pixels from `first`: the three interleaved slots are first
 /// split into one array per slot, so every step after that runs across the lanes.
 #[inline(always)]
-#[allow(clippy::needless_range_loop)] // i indexes the per-slot lane arrays in step
+#[allow(clippy::needless_range_loop, clippy::too_many_arguments)] // i indexes the lane arrays
 fn class_nll_lanes(
     z: &[f32],
     prior: &[f32],
