@@ -93,14 +93,10 @@ struct Args {
 }
 
 fn source_of(name: &str) -> Result<Source> {
-    Ok(match name {
-        "r2v" => Source::R2v,
-        "kth" => Source::Kth,
-        "slam" => Source::Slam,
-        "ipa" => Source::Ipa,
-        "generated" => Source::Generated,
-        other => bail!("unknown source `{other}` (r2v, kth, slam, ipa, generated)"),
-    })
+    match Source::from_name(name) {
+        Some(s) if s != Source::Folder => Ok(s),
+        _ => bail!("unknown source `{name}` (r2v, slam, drawn, simulated, generated, kth, ipa)"),
+    }
 }
 
 /// First seed of the generated evaluation plans: training draws its generator seeds from the

@@ -173,15 +173,16 @@ enum BackendArg {
 }
 
 fn source_of(name: &str) -> Result<Source> {
-    Ok(match name {
-        "r2v" => Source::R2v,
-        "slam" => Source::Slam,
-        "kth" => bail!(
+    Ok(match Source::from_name(name) {
+        Some(s @ (Source::R2v | Source::Slam | Source::Drawn | Source::Simulated)) => s,
+        Some(Source::Kth) => bail!(
             "kth is research-use only (the KTH floor plans carry no licence of their own): \
              it may be used for evaluation, never for the shipped model's training"
         ),
-        "ipa" => bail!("ipa is non-commercial: it may be used for evaluation, never for training"),
-        other => bail!("unknown source `{other}` (r2v, slam)"),
+        Some(Source::Ipa) => {
+            bail!("ipa is non-commercial: it may be used for evaluation, never for training")
+        }
+        _ => bail!("unknown training source `{name}` (r2v, slam, drawn, simulated)"),
     })
 }
 
@@ -200,7 +201,7 @@ fn variants(args: &Args, source: Source) -> Vec<LoadOptions> {
                 ..base
             },
         ],
-        Source::Slam => args
+        s if s.is_metric() => args
             .slam_resolutions
             .iter()
             .map(|&r| LoadOptions {

@@ -1,7 +1,8 @@
 //! Real top-down maps turned into 224x224 three-class [`ClassMap`]s (free / occupied /
 //! outside), shared by the trainer and the experiment clients.
 //!
-//! One module per source of `../shared/data` ([`r2v`], [`kth`], [`ipa`], [`slam`]) plus
+//! One module per folder of `../shared/data` ([`r2v`], [`kth`], [`ipa`], [`slam`], which holds
+//! three sources: SLAM runs, drawn plans and simulated maps) plus
 //! [`folder`] for any folder of maps already drawn in the class colours. Every resize goes
 //! through [`pool`] (class-priority pooling, never averaging) and every big raster is cut by
 //! [`window`] at a fixed scale. Each sample carries its licence, because the default model may
@@ -38,8 +39,12 @@ pub enum Source {
     Kth,
     /// Fraunhofer IPA room-segmentation maps (non-commercial).
     Ipa,
-    /// ROS map_server SLAM grids and drawn plans.
+    /// ROS map_server grids from real robots' SLAM runs.
     Slam,
+    /// Drawn floor plans (architectural drawings, CAD layouts) from the same folder.
+    Drawn,
+    /// Maps of simulated worlds (Gazebo, MORSE, Stage) from the same folder.
+    Simulated,
     /// A user folder of maps in the class colours.
     Folder,
     /// Maps made by our own generators.
@@ -48,7 +53,14 @@ pub enum Source {
 
 impl Source {
     /// Sources that live under the shared data root, in load order.
-    pub const SHARED: [Source; 4] = [Source::R2v, Source::Kth, Source::Ipa, Source::Slam];
+    pub const SHARED: [Source; 6] = [
+        Source::R2v,
+        Source::Kth,
+        Source::Ipa,
+        Source::Slam,
+        Source::Drawn,
+        Source::Simulated,
+    ];
 
     /// Short stable name, used in ids and in the split hash.
     pub fn name(self) -> &'static str {
@@ -57,9 +69,24 @@ impl Source {
             Source::Kth => "kth",
             Source::Ipa => "ipa",
             Source::Slam => "slam",
+            Source::Drawn => "drawn",
+            Source::Simulated => "simulated",
             Source::Folder => "folder",
             Source::Generated => "generated",
         }
+    }
+
+    /// The source a [`Source::name`] names.
+    pub fn from_name(name: &str) -> Option<Source> {
+        [Source::Folder, Source::Generated]
+            .into_iter()
+            .chain(Source::SHARED)
+            .find(|s| s.name() == name)
+    }
+
+    /// Whether the source is read from `slam-maps/` (at a chosen metric resolution).
+    pub fn is_metric(self) -> bool {
+        matches!(self, Source::Slam | Source::Drawn | Source::Simulated)
     }
 
     /// Sub-folder of the shared data root holding this source, if it has one.
@@ -68,7 +95,7 @@ impl Source {
             Source::R2v => Some("r2v-floorplans"),
             Source::Kth => Some("kth-mapex"),
             Source::Ipa => Some("ipa-room-segmentation"),
-            Source::Slam => Some("slam-maps"),
+            Source::Slam | Source::Drawn | Source::Simulated => Some("slam-maps"),
             Source::Folder | Source::Generated => None,
         }
     }
@@ -88,6 +115,8 @@ pub enum Licence {
     NonCommercial,
     /// Copyleft: training on it would put the weights under question. Evaluation only.
     Gpl3,
+    /// A licence whose data's manifest says weights may not be trained on it.
+    EvaluationOnly,
     /// Made by our own generators.
     Generated,
 }
@@ -150,8 +179,6 @@ pub struct LoadOptions {
     /// Metres per pixel that SLAM maps are brought to before windows are cut (several values
     /// give crops of one big map at several scales).
     pub slam_resolution: f64,
-    /// Also read the `slam-maps/_simulated/` maps (Gazebo / drawn, not real robot runs).
-    pub include_simulated: bool,
     /// How KTH, IPA and SLAM rasters are cut.
     pub window: WindowOptions,
 }
@@ -168,7 +195,6 @@ impl Default for LoadOptions {
             r2v_furniture: false,
             r2v_door_gaps: false,
             slam_resolution: METRIC_RESOLUTION,
-            include_simulated: true,
             window: WindowOptions::default(),
         }
     }
@@ -234,7 +260,9 @@ impl Dataset {
                 Source::R2v => r2v::load,
                 Source::Kth => kth::load,
                 Source::Ipa => ipa::load,
-                Source::Slam => slam::load,
+                Source::Slam => |d, o| slam::load_source(d, Source::Slam, o),
+                Source::Drawn => |d, o| slam::load_source(d, Source::Drawn, o),
+                Source::Simulated => |d, o| slam::load_source(d, Source::Simulated, o),
                 Source::Folder | Source::Generated => {
                     return Err(DatasetError::InvalidArgument(format!(
                         "source {} is not under the data root; use folder::load",

@@ -119,7 +119,7 @@ fn kth_fixture_map() {
 fn slam_fixture_map_matches_map_server_thresholds() {
     let dir = fixtures().join("slam-maps");
     let folder = dir.join("yujin_yujin_inno_room");
-    let (native, res) = slam::read_map(&folder).unwrap();
+    let (native, res) = read_one(&folder);
     assert_eq!((native.width, native.height, res), (184, 193, 0.05));
     // map_server with occupied 0.65 / free 0.196: p = (255 - v) / 255, so free is v >= 206
     // and occupied is v <= 89; the border is unknown (205), so no exterior rule applies.
@@ -135,8 +135,16 @@ fn slam_fixture_map_matches_map_server_thresholds() {
         };
         expect[c] += 1;
     }
-    assert_eq!(native.counts(), expect);
     assert_eq!(expect, [16550, 1899, 17063]);
+    // The server's reader gives exactly these classes, but for marks no robot saw (occupied
+    // with no free pixel within 1 m), which become outside.
+    let got = native.counts();
+    assert_eq!(got[0], expect[0]);
+    assert_eq!(got[1] + got[2], expect[1] + expect[2]);
+    assert!(
+        got[1] <= expect[1] && got[1] * 100 >= expect[1] * 95,
+        "{got:?} vs {expect:?}"
+    );
     // 0.1 m/px: 92x97, one letterboxed window.
     let opts = LoadOptions {
         window: WindowOptions {
@@ -146,7 +154,7 @@ fn slam_fixture_map_matches_map_server_thresholds() {
         },
         ..only(Source::Slam)
     };
-    let w = slam::load(&dir, &opts).unwrap();
+    let w = slam::load_source(&dir, Source::Slam, &opts).unwrap();
     assert_eq!(w.len(), 1);
     assert_eq!(w[0].id, "slam/yujin_yujin_inno_room/x0000_y0000");
     assert_eq!(w[0].licence, Licence::Bsd);
@@ -154,6 +162,19 @@ fn slam_fixture_map_matches_map_server_thresholds() {
     assert_eq!((pooled.width, pooled.height), (92, 97));
     let c = pooled.counts();
     assert_eq!(w[0].map.counts(), [c[0], c[1], c[2] + 224 * 224 - 92 * 97]);
+}
+
+/// The one map of a map_server (or Stage) folder, read as a real robot's SLAM run.
+fn read_one(dir: &Path) -> (ClassMap, f64) {
+    let entry = slam::manifest::Entry {
+        kind: slam::manifest::Kind::Real,
+        licence: Licence::Bsd,
+    };
+    let mut maps = slam::read_folder(dir, "test", &entry).unwrap();
+    assert_eq!(maps.len(), 1);
+    let m = maps.pop().unwrap();
+    assert_eq!(m.source, Source::Slam);
+    (m.map, m.resolution)
 }
 
 /// Writes a P5 PGM.
@@ -186,7 +207,7 @@ fn slam_special_cases_on_synthetic_maps() {
         "image: m.pgm\nmode: trinary\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.25\n",
     )
     .unwrap();
-    let (m, _) = slam::read_map(&a).unwrap();
+    let (m, _) = read_one(&a);
     assert_eq!(m.counts(), [200, 20, 1200 - 220]);
     // Negate flips the reading: 254 -> p 0.996 occupied, 0 -> p 0 free, 205 -> 0.804 occupied.
     std::fs::write(
@@ -194,7 +215,7 @@ fn slam_special_cases_on_synthetic_maps() {
         "image: m.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 1\noccupied_thresh: 0.9\nfree_thresh: 0.196\n",
     )
     .unwrap();
-    let (m, _) = slam::read_map(&a).unwrap();
+    let (m, _) = read_one(&a);
     assert_eq!(m.counts(), [20, 200, 980]);
     // A yaml naming a missing image falls back to the folder's only image (porto.yaml).
     std::fs::write(
@@ -202,17 +223,24 @@ fn slam_special_cases_on_synthetic_maps() {
         "image: map.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
     )
     .unwrap();
-    assert_eq!(slam::read_map(&a).unwrap().0.counts(), [200, 20, 980]);
+    assert_eq!(read_one(&a).0.counts(), [200, 20, 980]);
     std::fs::write(
         a.join("m.yaml"),
         "image: m.pgm\nresolution: -1\norigin: [0, 0, 0]\n",
     )
     .unwrap();
-    assert!(matches!(slam::read_map(&a), Err(DatasetError::Yaml { .. })));
+    let real = slam::manifest::Entry {
+        kind: slam::manifest::Kind::Real,
+        licence: Licence::Bsd,
+    };
+    assert!(matches!(
+        slam::read_folder(&a, "a", &real),
+        Err(DatasetError::Yaml { .. })
+    ));
     // map_server needs the origin, and so does the server's parser the dataset reads with: a
     // map the trainer reads is one the server takes.
     std::fs::write(a.join("m.yaml"), "image: m.pgm\nresolution: 0.05\n").unwrap();
-    match slam::read_map(&a) {
+    match slam::read_folder(&a, "a", &real) {
         Err(DatasetError::Yaml { reason, .. }) => assert!(reason.contains("origin"), "{reason}"),
         other => panic!("a yaml without origin was read: {other:?}"),
     }
@@ -228,7 +256,7 @@ fn slam_special_cases_on_synthetic_maps() {
         "floorplan\n(\n  name \"w\"\n  bitmap \"world.pgm\"\n  size [8.000 6.000 0.500]\n)\n",
     )
     .unwrap();
-    let (m, res) = slam::read_map(&s).unwrap();
+    let (m, res) = read_one(&s);
     assert!((res - 0.2).abs() < 1e-12);
     assert_eq!(m.counts(), [200, 20, 980]);
 
@@ -257,15 +285,15 @@ fn slam_special_cases_on_synthetic_maps() {
         "image: b.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
     )
     .unwrap();
-    let (m, _) = slam::read_map(&b).unwrap();
+    let (m, _) = read_one(&b);
     // Rim of Euclidean radius 2 around the 10x10 room: 4 sides x 10 x 2 + 4 corners x 2
     // cells (dx, dy in 1..=2 with dx² + dy² <= 4: none... (1,1) only) = 80 + 4.
     assert_eq!(m.counts(), [100, 84, 600 - 184]);
     assert_eq!(m.get(9, 5), Class::Occupied);
     assert_eq!(m.get(7, 5), Class::Outside);
     assert_eq!(
-        slam::detect_exterior(&ClassMap::filled(3, 3, Class::Occupied)),
-        slam::Exterior::Black
+        slam::classify::detect_exterior(&ClassMap::filled(3, 3, Class::Occupied)),
+        slam::classify::Exterior::Black
     );
 }
 
@@ -298,12 +326,22 @@ fn slam_drawn_plan_with_white_exterior() {
     for x in 20..80 {
         ink(x, 12, 150); // dimension line, unknown under map_server thresholds
     }
-    let t = slam::Thresholds::MapServer {
-        negate: false,
-        occupied: 0.65,
-        free: 0.196,
+    // map_server's rule at 0.65 / 0.196: ink 0 occupied, the dimension line's 150 unknown.
+    let classes = ClassMap {
+        width: w,
+        height: h,
+        data: g
+            .as_raw()
+            .iter()
+            .map(|&v| match v {
+                0..=89 => Class::Occupied,
+                206.. => Class::Free,
+                _ => Class::Outside,
+            })
+            .collect(),
     };
-    let m = slam::classify_drawn(&g, t, 0.1);
+    let white: Vec<bool> = g.as_raw().iter().map(|&v| v >= 250).collect();
+    let m = slam::classify::classify_drawn(&classes, &white, 0.1);
     // Interior white: 56 x 36 = 2016 px plus the door gap's inner row. The outer row is
     // flush with the wall's outer face, so exterior disks reach it: it is not free, and the
     // wall rule makes it a 1 px wall across the opening.
@@ -400,4 +438,85 @@ fn folder_of_class_colour_maps() {
         folder::load(tmp.path(), Source::Folder, Licence::Generated, None),
         Err(DatasetError::Image { .. })
     ));
+}
+
+/// A `slam-maps/` folder the manifest does not list is refused by name; listed ones load as
+/// the source their kind says, an RMF building's drawing as a drawn plan and its scan layer as
+/// a real map, at the scales the building file gives.
+#[test]
+fn slam_folders_take_kind_and_licence_from_the_manifest() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("slam-maps");
+    super::copy_dir(
+        &fixtures().join("slam-maps/yujin_yujin_inno_room"),
+        &dir.join("_simulated/sim_room"),
+    );
+    // An RMF building: a 40x30 drawing (white paper, a black room outline) at 0.1 m/px by
+    // its measurement, and the yujin scan as its layer at 0.05 m/px.
+    let b = dir.join("rmf_x");
+    std::fs::create_dir_all(&b).unwrap();
+    let mut g = image::GrayImage::from_pixel(200, 150, image::Luma([255]));
+    for i in 40..160 {
+        for t in 0..3 {
+            g.put_pixel(i, 30 + t, image::Luma([0]));
+            g.put_pixel(i, 117 + t, image::Luma([0]));
+        }
+    }
+    for j in 30..120 {
+        for t in 0..3 {
+            g.put_pixel(40 + t, j, image::Luma([0]));
+            g.put_pixel(157 + t, j, image::Luma([0]));
+        }
+    }
+    g.save(b.join("plan.png")).unwrap();
+    std::fs::copy(
+        fixtures().join("slam-maps/yujin_yujin_inno_room/yujin_inno_room.pgm"),
+        b.join("scan.pgm"),
+    )
+    .unwrap();
+    std::fs::write(
+        b.join("x.building.yaml"),
+        "levels:\n  L1:\n    drawing: {filename: plan.png}\n    vertices: [[0, 0, 0, \"\"], [100, 0, 0, \"\"]]\n    measurements: [[0, 1, {distance: [3, 10.0]}]]\n    layers:\n      scan: {filename: scan.pgm, transform: {scale: 0.05}}\n",
+    )
+    .unwrap();
+    let manifest = "folder,kind,licence,train,note\n_simulated/sim_room,simulated,MIT-0,yes,\nrmf_x,real+drawn,Apache-2.0,yes,\n";
+    std::fs::write(dir.join("MANIFEST.csv"), manifest).unwrap();
+    let loose = WindowOptions {
+        min_free: 0.0,
+        min_occupied: 0.0,
+        ..WindowOptions::default()
+    };
+    let load = |source| {
+        let opts = LoadOptions {
+            window: loose,
+            ..only(source)
+        };
+        slam::load_source(&dir, source, &opts)
+    };
+    let sim = load(Source::Simulated).unwrap();
+    assert!(
+        !sim.is_empty()
+            && sim
+                .iter()
+                .all(|s| s.source == Source::Simulated && s.licence == Licence::Mit)
+    );
+    let drawn = load(Source::Drawn).unwrap();
+    assert_eq!(drawn.len(), 1);
+    assert_eq!(drawn[0].id, "drawn/rmf_x/plan/x0000_y0000");
+    let scan = load(Source::Slam).unwrap();
+    assert!(
+        scan.iter().all(|s| s.id.starts_with("slam/rmf_x/scan/")),
+        "{scan:?}"
+    );
+    // The drawing at 0.1 m/px is already at the load's scale: its room (114 x 84 px inside
+    // the outline) is free, the paper around it outside.
+    let c = drawn[0].map.counts();
+    assert!((114 * 84..=118 * 88).contains(&c[0]), "{c:?}");
+    // A folder with no manifest row is an error that names it.
+    std::fs::create_dir_all(dir.join("mystery")).unwrap();
+    let err = load(Source::Slam).unwrap_err().to_string();
+    assert!(
+        err.contains("mystery") && err.contains("MANIFEST.csv"),
+        "{err}"
+    );
 }
