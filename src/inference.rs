@@ -225,6 +225,18 @@ impl UncertaintyMethod {
         }
     }
 
+    /// The largest value the method can give, so that a value can be stated as a share of it:
+    /// entropy is already over ln 3 (1), one minus the largest of three probabilities is at
+    /// most 2/3, and the population variance of a value in [0, 1] is at most 1/4 per channel,
+    /// 3/4 over the three (an output outside [0, 1] can exceed it; callers clamp).
+    pub fn full_scale(self) -> f32 {
+        match self {
+            UncertaintyMethod::NoiseVariance => 0.75,
+            UncertaintyMethod::Entropy => 1.0,
+            UncertaintyMethod::OneMinusMax => 2.0 / 3.0,
+        }
+    }
+
     /// The uncertainty of one pixel's class probabilities (`None` for noise variance, which
     /// needs several forwards).
     pub fn of_probabilities(self, p: [f32; 3]) -> Option<f32> {
@@ -665,6 +677,12 @@ mod tests {
         );
         let parsed: UncertaintyMethod = serde_json::from_str("\"one_minus_max\"").unwrap();
         assert_eq!(parsed, UncertaintyMethod::OneMinusMax);
+        // The full scale is each method's largest value: a uniform distribution, and the
+        // variance of samples split between 0 and 1 in every channel.
+        assert!((e([1.0 / 3.0; 3]) - UncertaintyMethod::Entropy.full_scale()).abs() < 1e-5);
+        assert!((m([1.0 / 3.0; 3]) - UncertaintyMethod::OneMinusMax.full_scale()).abs() < 1e-6);
+        let (var, _) = mean_and_variance(&[vec![0.0; 3], vec![1.0; 3]], 1);
+        assert_eq!(var[0], UncertaintyMethod::NoiseVariance.full_scale());
     }
 
     #[test]

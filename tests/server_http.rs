@@ -157,6 +157,55 @@ async fn occupancy_grid_in_same_grid_out_with_unknown_cells_predicted() {
 }
 
 #[tokio::test]
+async fn uncertainty_comes_back_as_the_callers_grid_when_asked() {
+    let app = app().await;
+    let (w, h) = (150usize, 90usize);
+    let grid = grid_json(w, h);
+    let body = json!({"occupancy_grid": grid, "n": 4, "seed": 3,
+                      "variance_as_array": true, "uncertainty_grid": true});
+    let (s, _, b) = send(&app, post_json("/v1/uncertainty", &body)).await;
+    assert_eq!(s, StatusCode::OK, "{}", String::from_utf8_lossy(&b));
+    let v: serde_json::Value = serde_json::from_slice(&b).unwrap();
+    let out = &v["occupancy_grid"];
+    assert_eq!(out["header"], grid["header"]);
+    assert_eq!(out["info"], grid["info"], "georeferencing changed");
+    let var: Vec<f32> = serde_json::from_value(v["variance"].clone()).unwrap();
+    let cells: Vec<i64> = serde_json::from_value(out["data"].clone()).unwrap();
+    let input: Vec<i64> = serde_json::from_value(grid["data"].clone()).unwrap();
+    assert_eq!(cells.len(), w * h);
+    let mut unknown = 0;
+    for gy in 0..h {
+        for gx in 0..w {
+            let cell = cells[gy * w + gx];
+            // Grid row 0 is the image's bottom row.
+            let value = var[(h - 1 - gy) * w + gx];
+            if input[gy * w + gx] >= 0 {
+                assert_eq!(cell, 0, "observed cell ({gx}, {gy}) has uncertainty");
+            } else {
+                unknown += 1;
+                let want = (100.0 * (value / 0.75).clamp(0.0, 1.0)).round() as i64;
+                assert_eq!(cell, want, "cell ({gx}, {gy}) from variance {value}");
+            }
+        }
+    }
+    assert!(unknown > 0);
+    // Without the option the answer has no grid; an image has no grid to answer in.
+    let mut plain = body.clone();
+    plain.as_object_mut().unwrap().remove("uncertainty_grid");
+    let (s, _, b) = send(&app, post_json("/v1/uncertainty", &plain)).await;
+    assert_eq!(s, StatusCode::OK);
+    let v: serde_json::Value = serde_json::from_slice(&b).unwrap();
+    assert!(v.get("occupancy_grid").is_none(), "grid sent unasked");
+    let map = floor_map().to_rgb();
+    let image = json!({"image": b64(&png(&map)), "uncertainty_grid": true});
+    let (s, _, b) = send(&app, post_json("/v1/uncertainty", &image)).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(error_type(&b), "validation");
+    assert!(String::from_utf8_lossy(&b).contains("uncertainty_grid"));
+    still_serving(&app).await;
+}
+
+#[tokio::test]
 async fn map_server_pair_comes_back_as_a_pair() {
     let app = app().await;
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/maps");

@@ -26,7 +26,7 @@ pub use error::{MapIoError, Result};
 pub use framing::{frame, frame_with, unframe, unframe_values, FrameOptions, Framed, Framing};
 pub use mask::{effective_mask, EffectiveMask, MaskSpec};
 pub use modality::{decode_map, DecodedMap, Modality, ModalityOptions};
-pub use occupancy::{classes_to_grid, grid_to_classes, OccupancyGrid};
+pub use occupancy::{classes_to_grid, grid_to_classes, uncertainty_to_grid, OccupancyGrid};
 pub use palette::{labels_to_rgb, to_labels, Palette};
 
 /// A map of any size in model colours, with the pixels the caller actually observed.

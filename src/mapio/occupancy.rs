@@ -433,6 +433,67 @@ pub fn classes_to_grid(
     Ok(out)
 }
 
+/// A per-pixel uncertainty (image space, as the pipeline computes it) as a grid a ROS stack can
+/// overlay on the caller's own: same header and info, each cell `round(100 * value /
+/// full_scale)` clamped to 0..=100, and 0 where the cell was observed (`known`, image space), so
+/// a consumer reads "how unsure" on the scale of an occupancy value and never sees uncertainty
+/// on a cell it knows. `full_scale` is the largest value the method can give, so that 100 means
+/// the same thing on every map rather than "the most uncertain cell of this one".
+pub fn uncertainty_to_grid(
+    input: &OccupancyGrid,
+    values: &[f32],
+    known: &[bool],
+    full_scale: f32,
+) -> Result<OccupancyGrid> {
+    let (w, h) = (input.width(), input.height());
+    if input.data.len() != w * h {
+        return Err(MapIoError::GridLength {
+            len: input.data.len(),
+            width: input.info.width,
+            height: input.info.height,
+            expected: w as u64 * h as u64,
+        });
+    }
+    for (what, len) in [
+        ("uncertainty values", values.len()),
+        ("known mask", known.len()),
+    ] {
+        if len != w * h {
+            return Err(MapIoError::LengthMismatch {
+                what,
+                expected: w * h,
+                got: len,
+            });
+        }
+    }
+    if !(full_scale.is_finite() && full_scale > 0.0) {
+        return Err(MapIoError::NotPositive {
+            field: "uncertainty full scale",
+            value: full_scale as f64,
+        });
+    }
+    let mut out = input.clone();
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            let v = values[i];
+            // NaN (never produced, but never trusted either) reads as the most uncertain.
+            let share = if v.is_nan() {
+                1.0
+            } else {
+                (v / full_scale).clamp(0.0, 1.0)
+            };
+            let cell = if known[i] {
+                0
+            } else {
+                (share * 100.0).round() as i8
+            };
+            out.data[input.cell_index(x, y)] = cell;
+        }
+    }
+    Ok(out)
+}
+
 /// `data` sent as base64 of the raw int8 bytes (rosbridge's encoding of byte arrays).
 pub fn data_from_base64(text: &str) -> Result<Vec<i8>> {
     Ok(super::encode::base64_decode(text)?

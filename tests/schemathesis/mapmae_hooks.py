@@ -130,6 +130,9 @@ def _fit_map(m, plan):
     if isinstance(ms, dict) and isinstance(ms.get("image"), str):
         size = png_size(ms["image"]) or size
     _fit_thresholds(m.get("thresholds"), grid if isinstance(grid, dict) else None)
+    if m.get("uncertainty_grid") is True and not isinstance(grid, dict) and not isinstance(ms, dict):
+        # The uncertainty comes back in the map's own grid, which an image does not have.
+        del m["uncertainty_grid"]
     mask = m.get("mask")
     if isinstance(mask, dict) and mask.get("mode") == "pixel_mask" and size:
         mask["png"] = png_b64(*size, rgba=(255, 255, 255, 255))

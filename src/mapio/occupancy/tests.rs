@@ -245,3 +245,36 @@ fn byte_data_and_yaw() {
     let q = Quaternion::from_yaw(1.2);
     assert!((q.yaw() - 1.2).abs() < 1e-12);
 }
+
+#[test]
+fn uncertainty_grid_flips_rows_scales_to_percent_and_is_zero_where_known() {
+    // 2 wide, 2 tall; image row 0 is grid row 1 (the top).
+    let g = grid(2, 2, vec![0, -1, -1, 100]);
+    // Image space: top row (grid row 1) then bottom row (grid row 0).
+    let values = [0.5, 1.0, 0.25, 2.0];
+    let known = [false, true, true, false];
+    let u = uncertainty_to_grid(&g, &values, &known, 1.0).unwrap();
+    assert_eq!(u.header, g.header);
+    assert_eq!(u.info, g.info);
+    // Grid row 0 (bottom) = image row 1: (0,1) known -> 0, (1,1) 2.0 clamps to 100.
+    // Grid row 1 (top) = image row 0: (0,0) 0.5 -> 50, (1,0) known -> 0.
+    assert_eq!(u.data, vec![0, 100, 50, 0]);
+    // The method's full scale sets what 100 means.
+    let u = uncertainty_to_grid(&g, &values, &[false; 4], 2.0).unwrap();
+    assert_eq!(u.data, vec![13, 100, 25, 50]);
+}
+
+#[test]
+fn uncertainty_grid_refuses_values_that_do_not_fit_the_grid() {
+    let g = grid(2, 2, vec![-1; 4]);
+    let e = uncertainty_to_grid(&g, &[0.0; 3], &[false; 4], 1.0).unwrap_err();
+    assert!(e.to_string().contains("uncertainty values"), "{e}");
+    let e = uncertainty_to_grid(&g, &[0.0; 4], &[false; 5], 1.0).unwrap_err();
+    assert!(e.to_string().contains("known mask"), "{e}");
+    for scale in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+        assert!(uncertainty_to_grid(&g, &[0.0; 4], &[false; 4], scale).is_err());
+    }
+    let mut short = g.clone();
+    short.data.pop();
+    assert!(uncertainty_to_grid(&short, &[0.0; 4], &[false; 4], 1.0).is_err());
+}

@@ -207,6 +207,13 @@ pub async fn uncertainty(
         };
         params.method = uq.method.unwrap_or_default();
         inference::check_method(&s.engine, params.method)?;
+        if req.uncertainty_grid && req.occupancy_grid.is_none() && req.map_server.is_none() {
+            return Err(ApiError::Validation(
+                "`uncertainty_grid` answers in the map's own grid: give `occupancy_grid` or \
+                 `map_server`, or leave it out"
+                    .into(),
+            ));
+        }
         let loaded =
             cpu_bound(|| req.prepare(&s.limits, is_bare.then_some(&body.bytes[..]), &req.mask()))?;
         let u = inference::uncertainty(&s.engine, &loaded.prepared, &params).await?;
@@ -223,6 +230,15 @@ pub async fn uncertainty(
                 };
                 return Ok(Answer::new(png_response(bytes), u.timings));
             }
+            let occupancy_grid = match (&loaded.map.grid, req.uncertainty_grid) {
+                (Some(grid), true) => Some(mapio::uncertainty_to_grid(
+                    grid,
+                    &u.variance,
+                    &loaded.prepared.input.known,
+                    params.method.full_scale(),
+                )?),
+                _ => None,
+            };
             let raw: Vec<u8> = u.variance.iter().flat_map(|v| v.to_le_bytes()).collect();
             let max = u.variance.iter().copied().fold(0f32, f32::max);
             let mean = u.variance.iter().sum::<f32>() / u.variance.len().max(1) as f32;
@@ -240,6 +256,7 @@ pub async fn uncertainty(
                 variance_max: max,
                 variance_mean: mean,
                 mean_png: base64_png(&u.mean_composite)?,
+                occupancy_grid,
                 mask: report(&loaded.prepared),
                 timings_ms: u.timings.into(),
             };

@@ -71,6 +71,11 @@ pub struct MapRequest {
     /// Uncertainty only: also return the variance as a JSON array (it is always in `variance_f32`).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub variance_as_array: bool,
+    /// Uncertainty only, for an `occupancy_grid` or `map_server` map (422 for an image): also
+    /// return the uncertainty as that map's `nav_msgs/OccupancyGrid`, the answer's
+    /// `occupancy_grid`, which a ROS stack publishes beside the prediction as it is.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub uncertainty_grid: bool,
 }
 
 /// A label colour, `#rrggbb` (the `#` may be left out).

@@ -5,7 +5,7 @@ use utoipa::{IntoParams, ToSchema};
 
 use super::map::{GridAnswer, MaskReport, TimingsMs};
 use crate::inference::UncertaintyMethod;
-use crate::mapio::Modality;
+use crate::mapio::{Modality, OccupancyGrid};
 
 /// A bare map image (PNG or PGM bytes) as a body, the curl path; also a bare-image answer.
 pub struct ImageBytes;
@@ -156,6 +156,12 @@ pub struct UncertaintyResponse {
     /// Mean of the n predictions with known pixels pasted back, PNG base64 (one-forward
     /// methods: the prediction).
     pub mean_png: String,
+    /// With `uncertainty_grid`: the uncertainty as the caller's grid, header and info as sent,
+    /// each cell round(100 * value / the method's largest value) (`entropy` 1, `one_minus_max`
+    /// 2/3, `noise_variance` 3/4), so 0..100 on the same scale on every map, and 0 where the
+    /// cell was observed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub occupancy_grid: Option<OccupancyGrid>,
     pub mask: MaskReport,
     pub timings_ms: TimingsMs,
 }
