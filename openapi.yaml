@@ -1693,6 +1693,12 @@ components:
             - $ref: '#/components/schemas/Thresholds'
               description: Occupancy thresholds for grids (fractions; ROS map_server trinary defaults).
             - type: 'null'
+          uncertainty_grid:
+            type: boolean
+            description: |-
+              Uncertainty only, for an `occupancy_grid` or `map_server` map (422 for an image): also
+              return the uncertainty as that map's `nav_msgs/OccupancyGrid`, the answer's
+              `occupancy_grid`, which a ROS stack publishes beside the prediction as it is.
           variance_as_array:
             type: boolean
             description: 'Uncertainty only: also return the variance as a JSON array (it is always in `variance_f32`).'
@@ -2394,6 +2400,15 @@ components:
         n:
           type: integer
           minimum: 0
+        occupancy_grid:
+          oneOf:
+          - $ref: '#/components/schemas/OccupancyGrid'
+            description: |-
+              With `uncertainty_grid`: the uncertainty as the caller's grid, header and info as sent,
+              each cell round(100 * value / the method's largest value) (`entropy` 1, `one_minus_max`
+              2/3, `noise_variance` 3/4), so 0..100 on the same scale on every map, and 0 where the
+              cell was observed.
+          - type: 'null'
         seed:
           type: integer
           format: int64
