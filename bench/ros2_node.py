@@ -198,7 +198,15 @@ def soak(a, maps, writer, pred, unc, node):
     last = [m for t, m in rss if t >= total - 60]
     growth = statistics.median(last) / statistics.median(ref) - 1
     in_order = all(x < y for x, y in zip(got_p, got_p[1:]))
+    # Maps the node dropped by design (a newer one arrived before their prediction started),
+    # from its own log: a map missing here and not logged as dropped was lost on the way.
+    a_log = open(a.log).read()
+    dropped = a_log.count("map dropped unpredicted")
+    lat = [json.loads(l)["fields"]["latency_ms"] for l in a_log.splitlines() if "prediction published" in l]
     return {
+        "dropped_by_the_node_logged": dropped,
+        "latency_ms_median": round(statistics.median(lat), 1) if lat else None,
+        "latency_ms_p99": round(quantile(lat, 0.99), 1) if lat else None,
         "published_maps": len(published),
         "predictions": len(got_p),
         "uncertainties": len(got_u),
