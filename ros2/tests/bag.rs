@@ -78,8 +78,12 @@ async fn a_bags_maps_come_back_predicted_in_a_new_bag() {
     .unwrap();
     server.stop().await.unwrap();
 
-    let last = summary.lines().last().unwrap_or_default();
-    let counts: Value = serde_json::from_str(last).unwrap_or_else(|_| panic!("summary: {summary}"));
+    // The counts are the JSON line of stdout; stderr has the skipped map's reason.
+    let line = summary
+        .lines()
+        .find(|l| l.starts_with("{\"maps\""))
+        .unwrap_or_else(|| panic!("no summary in: {summary}"));
+    let counts: Value = serde_json::from_str(line).unwrap();
     assert_eq!(counts["maps"], 3, "{summary}");
     assert_eq!(counts["predicted"], 2, "{summary}");
     assert_eq!(counts["skipped"], 1, "{summary}");
