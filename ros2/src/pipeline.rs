@@ -369,8 +369,10 @@ mod tests {
 
     #[tokio::test]
     async fn an_unavailable_service_is_retried_with_the_newest_map_and_nothing_old_is_published() {
-        let mut s = Settings::default();
-        s.retry_max_delay = Duration::from_millis(300);
+        let s = Settings {
+            retry_max_delay: Duration::from_millis(300),
+            ..Settings::default()
+        };
         let mut h = start(s, 0);
         let t0 = tokio::time::Instant::now();
         accept(&h.latest, &h.stats, map(1));
@@ -427,8 +429,10 @@ mod tests {
 
     #[tokio::test]
     async fn the_rate_limit_spaces_predictions_and_keeps_only_the_newest() {
-        let mut s = Settings::default();
-        s.rate = 10.0;
+        let s = Settings {
+            rate: 10.0,
+            ..Settings::default()
+        };
         let mut h = start(s, 0);
         accept(&h.latest, &h.stats, map(1));
         assert_eq!(h.calls.recv().await, Some(1));
@@ -449,8 +453,10 @@ mod tests {
 
     #[tokio::test]
     async fn a_prediction_older_than_max_age_is_not_published() {
-        let mut s = Settings::default();
-        s.max_age = Duration::from_secs(5);
+        let s = Settings {
+            max_age: Duration::from_secs(5),
+            ..Settings::default()
+        };
         // The node's clock reads 100 s: map 90 is 10 s old, map 97 is 3 s old.
         let mut h = start(s, 100);
         accept(&h.latest, &h.stats, map(90));

@@ -169,6 +169,7 @@ pub fn start_server(serve_test: &str, args: &str, log: &Path) -> (Proc, SocketAd
         }
     }
     let _ = child.kill();
+    let _ = child.wait();
     panic!(
         "the server child did not say where it listens: {}",
         std::fs::read_to_string(log).unwrap_or_default()
