@@ -1,17 +1,18 @@
 //! A batch ready for the fused step: the normalised pixels and visible sets the reference path
-//! takes, plus its loss targets and the loss's normaliser, all made off the step's thread.
+//! takes, and the loss's normaliser, made off the step's thread (the shards make their
+//! samples' targets themselves, see [`super::objective`]).
 
 use mapmae::model::MaeConfig;
 
 use super::super::error::{Result, TrainError};
-use super::objective::{Objective, Targets};
+use super::objective::{hidden, Objective};
 
 #[derive(Debug, Clone)]
 pub struct Prepared {
     /// (B, C, H, W), ImageNet-normalised.
     pub pixels: Vec<f32>,
     pub visible: Vec<Vec<usize>>,
-    pub targets: Targets,
+    pub objective: Objective,
     /// 1 / the loss's denominator, the same for every shard of the batch.
     pub scale: f32,
     /// A zero prior row, for class models without a prior.
@@ -39,11 +40,29 @@ impl Prepared {
                 )));
             }
         }
-        let (targets, den) = Targets::new(cfg, obj, &pixels, &visible)?;
+        obj.check(cfg)?;
+        let per = cfg.num_channels * cfg.image_size * cfg.image_size;
+        if pixels.len() != visible.len() * per {
+            return Err(TrainError::Invalid(format!(
+                "{} pixel values for {} samples of {per}",
+                pixels.len(),
+                visible.len()
+            )));
+        }
+        let den: f64 = pixels
+            .chunks(per)
+            .zip(&visible)
+            .map(|(px, v)| obj.weight(cfg, px, &hidden(cfg, v)))
+            .sum();
+        if den <= 0.0 {
+            return Err(TrainError::Invalid(
+                "the loss needs at least one masked patch".into(),
+            ));
+        }
         Ok(Prepared {
             pixels,
             visible,
-            targets,
+            objective: *obj,
             scale: (1.0 / den) as f32,
             zeros: vec![0.0; cfg.patch_dim()],
             channels: cfg.num_channels,
@@ -58,6 +77,12 @@ impl Prepared {
 
     pub fn is_empty(&self) -> bool {
         self.visible.is_empty()
+    }
+
+    /// Sample `b`'s normalised pixels (C, H, W).
+    pub fn sample(&self, b: usize) -> &[f32] {
+        let per = self.channels * self.size * self.size;
+        &self.pixels[b * per..(b + 1) * per]
     }
 
     /// Patch `j` of sample `b` as the patch embedding reads it, in the conv weight's (c, i, j)

@@ -174,7 +174,7 @@ impl Fused {
             .par_iter_mut()
             .zip(plan.par_iter())
             .map(|(shard, samples)| shard.run(&wt, batch, samples))
-            .collect();
+            .collect::<Result<_>>()?;
         let simd = self.simd;
         let (first, rest) = self.shards.split_at_mut(1);
         let total = &mut first[0].grads[..self.layout.total];

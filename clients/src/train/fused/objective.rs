@@ -1,6 +1,9 @@
-//! The loss targets of a batch in the decoder's patch layout, made once per batch by the data
-//! pipeline so the step reads them as plain slices: class slots, the nearest-known prior and
-//! per-pixel weights for class-logit models, target pixels and weights for RGB models. The
+//! One sample's loss targets in the decoder's patch layout, so the step reads them as plain
+//! slices: class slots and the nearest-known prior for class-logit models, target pixels and
+//! weights for RGB models. Each shard makes its own samples' targets at the start of its pass,
+//! in parallel with the other shards, rather than the batch thread making them all: the
+//! prior's distance transform is most of a batch's preparation, and on two cores a third
+//! thread competing with the shards made the step wait for whichever shard it slowed. The
 //! definitions are the reference objective's (`super::super::loss`), which the parity tests
 //! hold this one to.
 
@@ -12,41 +15,17 @@ use super::super::error::{Result, TrainError};
 pub use super::super::loss::Objective;
 use crate::scoring::patch_region;
 
-/// Per sample and patch, in (sample, patch, pixel, channel) order, as the head's output.
-#[derive(Debug, Clone)]
-pub enum Targets {
-    Classes {
-        /// The class slot of each pixel (0 occupied, 1 free, 2 outside).
-        slots: Vec<u8>,
-        /// Logits the nearest-known prior adds (None: the model has no prior).
-        prior: Option<Vec<f32>>,
-        weights: [f32; 3],
-    },
-    Pixels {
-        values: Vec<f32>,
-        weights: Vec<f32>,
-    },
-}
-
-/// `data` (C, H, W) channel-major into patch order (L, p*p*C), as `imaging::patchify` lays
-/// out the decoder's output.
-fn patchified(data: &[f32], c: usize, s: usize, p: usize) -> Vec<f32> {
-    let g = s / p;
-    let mut out = vec![0f32; c * s * s];
-    for pr in 0..g {
-        for pc in 0..g {
-            let base = (pr * g + pc) * p * p * c;
-            for i in 0..p {
-                for jj in 0..p {
-                    let px = (pr * p + i) * s + pc * p + jj;
-                    for ch in 0..c {
-                        out[base + (i * p + jj) * c + ch] = data[ch * s * s + px];
-                    }
-                }
-            }
-        }
-    }
-    out
+/// Buffers of one sample's targets, reused from step to step; only hidden patches are
+/// written (the loss reads no others), in (patch, pixel, channel) order.
+#[derive(Debug, Clone, Default)]
+pub struct Targets {
+    /// Class models: the slot of each pixel (0 occupied, 1 free, 2 outside).
+    pub slots: Vec<u8>,
+    /// Class models with a prior: the logits it adds.
+    pub prior: Vec<f32>,
+    /// RGB models: target values and their weights.
+    pub values: Vec<f32>,
+    pub weights: Vec<f32>,
 }
 
 /// The class slot of a normalised class-colour pixel: the channel above the ImageNet mean
@@ -55,148 +34,163 @@ fn slot(px: &[f32], hw: usize, j: usize) -> usize {
     (0..3).find(|&s| px[s * hw + j] > 0.0).unwrap_or(1)
 }
 
-impl Targets {
-    /// The targets of a batch of normalised pixels (B, C, H, W) with its visible sets, and the
-    /// loss's denominator (total weight of the hidden patches' pixels).
-    pub fn new(
+/// Per patch, whether it is hidden.
+pub fn hidden(cfg: &MaeConfig, visible: &[usize]) -> Vec<bool> {
+    let mut h = vec![true; cfg.num_patches()];
+    for &j in visible {
+        if let Some(v) = h.get_mut(j) {
+            *v = false;
+        }
+    }
+    h
+}
+
+/// Image pixel of pixel `k` of patch `j`.
+fn pixel_of(cfg: &MaeConfig, j: usize, k: usize) -> usize {
+    let (p, g, s) = (cfg.patch_size, cfg.grid(), cfg.image_size);
+    (j / g * p + k / p) * s + j % g * p + k % p
+}
+
+impl Objective {
+    /// Whether the objective fits the model.
+    pub fn check(&self, cfg: &MaeConfig) -> Result<()> {
+        if cfg.output.is_class_logits() {
+            if cfg.num_channels != 3 {
+                return Err(TrainError::Invalid(format!(
+                    "class logits need 3 channel slots, the model has {}",
+                    cfg.num_channels
+                )));
+            }
+            if self
+                .class_weights
+                .iter()
+                .any(|v| !(v.is_finite() && *v > 0.0))
+            {
+                return Err(TrainError::Invalid(format!(
+                    "class weights must be positive numbers, not {:?}",
+                    self.class_weights
+                )));
+            }
+        } else if !(self.occupied_weight.is_finite() && self.occupied_weight > 0.0) {
+            return Err(TrainError::Invalid(format!(
+                "occupied weight must be a positive number, not {}",
+                self.occupied_weight
+            )));
+        }
+        Ok(())
+    }
+
+    /// One pixel's loss weight, summed over its channels where the loss is per channel.
+    fn pixel_weight(&self, cfg: &MaeConfig, px: &[f32], j: usize) -> f64 {
+        let hw = cfg.image_size * cfg.image_size;
+        if cfg.output.is_class_logits() {
+            self.class_weights[slot(px, hw, j)] as f64
+        } else {
+            // A pixel is occupied when its red channel is above the ImageNet mean; its weight
+            // applies to each of its channels.
+            let w = if px[j] > 0.0 {
+                self.occupied_weight
+            } else {
+                1.0
+            };
+            (w * cfg.num_channels as f32) as f64
+        }
+    }
+
+    /// The total loss weight of one sample's hidden pixels (its share of the loss's
+    /// denominator), from its normalised pixels (C, H, W).
+    pub fn weight(&self, cfg: &MaeConfig, px: &[f32], hidden: &[bool]) -> f64 {
+        let pp = cfg.patch_size * cfg.patch_size;
+        let mut total = 0f64;
+        for j in (0..hidden.len()).filter(|&j| hidden[j]) {
+            for k in 0..pp {
+                total += self.pixel_weight(cfg, px, pixel_of(cfg, j, k));
+            }
+        }
+        total
+    }
+
+    /// One sample's targets into `out`, for its hidden patches.
+    pub fn targets(
+        &self,
         cfg: &MaeConfig,
-        obj: &Objective,
-        pixels: &[f32],
-        visible: &[Vec<usize>],
-    ) -> Result<(Self, f64)> {
-        let (c, s, p, l) = (
-            cfg.num_channels,
+        px: &[f32],
+        visible: &[usize],
+        out: &mut Targets,
+    ) -> Result<()> {
+        let (s, p, l, pd) = (
             cfg.image_size,
             cfg.patch_size,
             cfg.num_patches(),
+            cfg.patch_dim(),
         );
-        let (hw, pd) = (s * s, cfg.patch_dim());
-        if pixels.len() != visible.len() * c * hw {
-            return Err(TrainError::Invalid(format!(
-                "{} pixel values for {} samples of {c}x{s}x{s}",
-                pixels.len(),
-                visible.len()
-            )));
-        }
-        let hidden: Vec<Vec<bool>> = visible
-            .iter()
-            .map(|v| {
-                let mut h = vec![true; l];
-                for &j in v {
-                    if j < l {
-                        h[j] = false;
-                    }
-                }
-                h
-            })
-            .collect();
-        let mut den = 0f64;
-        let targets = if cfg.output.is_class_logits() {
-            if c != 3 {
-                return Err(TrainError::Invalid(format!(
-                    "class logits need 3 channel slots, the model has {c}"
-                )));
-            }
-            let w = obj.class_weights;
-            if w.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
-                return Err(TrainError::Invalid(format!(
-                    "class weights must be positive numbers, not {w:?}"
-                )));
-            }
-            let pp = p * p;
-            let grid = PatchGrid {
-                cols: cfg.grid(),
-                rows: cfg.grid(),
-                patch: p,
-            };
-            let b = visible.len();
-            // Only hidden patches are read by the loss; the visible ones stay zero.
-            let mut slots = vec![0u8; b * l * pp];
-            let mut prior = (cfg.nearest_prior != 0.0).then(|| vec![0f32; b * l * pd]);
-            let mut plane = vec![0u8; hw];
-            for (i, ((px, set), hid)) in pixels.chunks(3 * hw).zip(visible).zip(&hidden).enumerate()
-            {
-                for (j, v) in plane.iter_mut().enumerate() {
-                    *v = slot(px, hw, j) as u8;
-                }
-                let near = match prior {
-                    Some(_) => {
-                        let known = patch_region(&grid, set.iter().copied())
-                            .map_err(|e| TrainError::Invalid(e.to_string()))?;
-                        Some(nearest::nearest_known(&known, s))
-                    }
-                    None => None,
+        let (hw, pp) = (s * s, p * p);
+        let hid = hidden(cfg, visible);
+        if cfg.output.is_class_logits() {
+            out.slots.resize(l * pp, 0);
+            let plane: Vec<u8> = (0..hw).map(|j| slot(px, hw, j) as u8).collect();
+            let near = if cfg.nearest_prior != 0.0 {
+                let grid = PatchGrid {
+                    cols: cfg.grid(),
+                    rows: cfg.grid(),
+                    patch: p,
                 };
-                for j in (0..l).filter(|&j| hid[j]) {
-                    let (pr, pc) = (j / cfg.grid(), j % cfg.grid());
-                    let at = (i * l + j) * pp;
-                    for r in 0..p {
-                        let src_row = (pr * p + r) * s + pc * p;
-                        let dst_row = at + r * p;
-                        let row = &plane[src_row..src_row + p];
-                        slots[dst_row..dst_row + p].copy_from_slice(row);
-                        den += row.iter().map(|&t| w[t as usize] as f64).sum::<f64>();
-                        if let (Some(prior), Some(near)) = (prior.as_mut(), near.as_ref()) {
-                            let cells = &mut prior[dst_row * 3..(dst_row + p) * 3];
-                            for (c, n) in cells.chunks_exact_mut(3).zip(&near[src_row..src_row + p])
-                            {
-                                if let Some(src) = *n {
-                                    c[plane[src] as usize] = cfg.nearest_prior;
-                                }
+                let known = patch_region(&grid, visible.iter().copied())
+                    .map_err(|e| TrainError::Invalid(e.to_string()))?;
+                out.prior.resize(l * pd, 0.0);
+                Some(nearest::nearest_known(&known, s))
+            } else {
+                None
+            };
+            for j in (0..l).filter(|&j| hid[j]) {
+                let (pr, pc) = (j / cfg.grid(), j % cfg.grid());
+                for r in 0..p {
+                    let src = (pr * p + r) * s + pc * p;
+                    let dst = j * pp + r * p;
+                    out.slots[dst..dst + p].copy_from_slice(&plane[src..src + p]);
+                    if let Some(near) = &near {
+                        let cells = &mut out.prior[dst * 3..(dst + p) * 3];
+                        cells.fill(0.0);
+                        for (c, n) in cells.chunks_exact_mut(3).zip(&near[src..src + p]) {
+                            if let Some(k) = *n {
+                                c[plane[k] as usize] = cfg.nearest_prior;
                             }
                         }
                     }
                 }
             }
-            Targets::Classes {
-                slots,
-                prior,
-                weights: w,
-            }
-        } else {
-            let ow = obj.occupied_weight;
-            if !(ow.is_finite() && ow > 0.0) {
-                return Err(TrainError::Invalid(format!(
-                    "occupied weight must be a positive number, not {ow}"
-                )));
-            }
-            let mut values = Vec::with_capacity(pixels.len());
-            let mut weights = Vec::with_capacity(pixels.len());
-            for (px, hid) in pixels.chunks(c * hw).zip(&hidden) {
-                let mut t = patchified(px, c, s, p);
-                if cfg.norm_pix_loss {
-                    for row in t.chunks_mut(pd) {
-                        let mean = row.iter().map(|&v| v as f64).sum::<f64>() / pd as f64;
-                        let var = row.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>()
-                            / (pd as f64 - 1.0);
-                        let sd = (var + 1e-6).sqrt();
-                        for v in row.iter_mut() {
-                            *v = ((*v as f64 - mean) / sd) as f32;
-                        }
-                    }
-                }
-                // A pixel is occupied when its red channel is above the ImageNet mean; its
-                // weight applies to all of its channels.
-                let occupied: Vec<f32> = (0..hw)
-                    .map(|j| if px[j] > 0.0 { ow } else { 1.0 })
-                    .collect();
-                let occupied: Vec<f32> = (0..c).flat_map(|_| occupied.iter().copied()).collect();
-                let wt = patchified(&occupied, c, s, p);
-                for (j, row) in wt.chunks(pd).enumerate() {
-                    if hid[j] {
-                        den += row.iter().map(|&v| v as f64).sum::<f64>();
-                    }
-                }
-                values.extend(t);
-                weights.extend(wt);
-            }
-            Targets::Pixels { values, weights }
-        };
-        if den <= 0.0 {
-            return Err(TrainError::Invalid(
-                "the loss needs at least one masked patch".into(),
-            ));
+            return Ok(());
         }
-        Ok((targets, den))
+        let c = cfg.num_channels;
+        out.values.resize(l * pd, 0.0);
+        out.weights.resize(l * pd, 0.0);
+        for j in (0..l).filter(|&j| hid[j]) {
+            let (v, w) = (
+                &mut out.values[j * pd..(j + 1) * pd],
+                &mut out.weights[j * pd..(j + 1) * pd],
+            );
+            for k in 0..pp {
+                let pix = pixel_of(cfg, j, k);
+                let wt = if px[pix] > 0.0 {
+                    self.occupied_weight
+                } else {
+                    1.0
+                };
+                for ch in 0..c {
+                    v[k * c + ch] = px[ch * hw + pix];
+                    w[k * c + ch] = wt;
+                }
+            }
+            if cfg.norm_pix_loss {
+                let mean = v.iter().map(|&x| x as f64).sum::<f64>() / pd as f64;
+                let var =
+                    v.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / (pd as f64 - 1.0);
+                let sd = (var + 1e-6).sqrt();
+                for x in v.iter_mut() {
+                    *x = ((*x as f64 - mean) / sd) as f32;
+                }
+            }
+        }
+        Ok(())
     }
 }

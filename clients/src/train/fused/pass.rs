@@ -7,6 +7,7 @@
 use mapmae::model::layers::Span;
 use mapmae::model::Simd;
 
+use super::super::error::Result;
 use super::batch::Prepared;
 use super::block::{grown, linear, linear_backward, BlockActs, NormActs, Scratch};
 use super::kernels::{add, class_nll, weighted_sq};
@@ -45,6 +46,8 @@ pub struct Shard {
     dx: Vec<f32>,
     demb: Vec<f32>,
     scratch: Scratch,
+    /// The loss targets of this shard's samples, in its order.
+    targets: Vec<Targets>,
     /// This shard's share of the parameter gradient, in the layout of the parameters.
     pub grads: Vec<f32>,
 }
@@ -62,7 +65,7 @@ fn spans(lens: impl Iterator<Item = usize>) -> Vec<Span> {
 impl Shard {
     /// Loss numerator of `samples` (indices into `batch`), with their parameter gradient,
     /// scaled by the batch's `1 / denominator`, written into `self.grads` (zeroed first).
-    pub fn run(&mut self, wt: &Weights, batch: &Prepared, samples: &[usize]) -> f64 {
+    pub fn run(&mut self, wt: &Weights, batch: &Prepared, samples: &[usize]) -> Result<f64> {
         let lay = wt.layout;
         let cfg = &lay.cfg;
         let (l, d, dd) = (cfg.num_patches(), cfg.hidden_size, cfg.decoder_hidden_size);
@@ -72,7 +75,13 @@ impl Shard {
         let grads = grown(&mut self.grads, lay.total);
         grads.fill(0.0);
         if samples.is_empty() {
-            return 0.0;
+            return Ok(0.0);
+        }
+        self.targets.resize_with(samples.len(), Default::default);
+        for (t, &b) in self.targets.iter_mut().zip(samples) {
+            batch
+                .objective
+                .targets(cfg, batch.sample(b), &batch.visible[b], t)?;
         }
 
         // Encoder input: cls + pos[0], then each visible patch's embedding + its position.
@@ -163,38 +172,29 @@ impl Shard {
         linear(simd, p, lay.pred, head_in, logits);
         let dlogits = grown(&mut self.dlogits, r * pd);
         let mut loss = 0f64;
+        let scale = batch.scale;
         for (i, &(row, j)) in hidden_rows.iter().enumerate() {
-            let b = samples[row / (l + 1)];
+            let t = &self.targets[row / (l + 1)];
             let (zr, dzr) = (
                 &logits[i * pd..(i + 1) * pd],
                 &mut dlogits[i * pd..(i + 1) * pd],
             );
-            let scale = batch.scale;
-            loss += match &batch.targets {
-                Targets::Classes {
-                    slots,
-                    prior,
-                    weights,
-                } => {
-                    let pp = pd / 3;
-                    let at = (b * l + j) * pp;
-                    let pr = match prior {
-                        Some(v) => &v[(b * l + j) * pd..(b * l + j + 1) * pd],
-                        None => &batch.zeros[..pd],
-                    };
-                    class_nll(simd, zr, pr, &slots[at..at + pp], weights, scale, dzr) as f64
-                }
-                Targets::Pixels { values, weights } => {
-                    let at = (b * l + j) * pd;
-                    weighted_sq(
-                        simd,
-                        zr,
-                        &values[at..at + pd],
-                        &weights[at..at + pd],
-                        scale,
-                        dzr,
-                    ) as f64
-                }
+            loss += if cfg.output.is_class_logits() {
+                let pp = pd / 3;
+                let prior = if t.prior.is_empty() {
+                    &batch.zeros[..pd]
+                } else {
+                    &t.prior[j * pd..(j + 1) * pd]
+                };
+                let slots = &t.slots[j * pp..(j + 1) * pp];
+                let w = &batch.objective.class_weights;
+                class_nll(simd, zr, prior, slots, w, scale, dzr) as f64
+            } else {
+                let (v, w) = (
+                    &t.values[j * pd..(j + 1) * pd],
+                    &t.weights[j * pd..(j + 1) * pd],
+                );
+                weighted_sq(simd, zr, v, w, scale, dzr) as f64
             };
         }
 
@@ -255,7 +255,7 @@ impl Shard {
             }
         }
         linear_backward(simd, p, grads, lay.patch, patches, demb, None);
-        loss
+        Ok(loss)
     }
 }
 
