@@ -1,8 +1,10 @@
 # CPU image of the map-prediction service. Pure-Rust build (candle's default CPU backend, no
-# MKL), so it needs nothing beyond the Rust toolchain and crates.io.
+# MKL), so it needs nothing beyond the Rust toolchain and crates.io. From the repository root:
 #   docker build -f docker/Dockerfile -t mapmae:0.1.0 .
-#   docker run --rm -p 127.0.0.1:8080:8080 mapmae:0.1.0
-#   curl --data-binary @map.png -H 'content-type: image/png' 'http://127.0.0.1:8080/v1/inpaint?fov_rings=2' -o out.png
+#   podman build --format docker -f docker/Dockerfile -t mapmae:0.1.0 .  # docker format keeps HEALTHCHECK
+#   docker run --rm --read-only -p 127.0.0.1:8080:8080 mapmae:0.1.0
+#   curl --data-binary @tests/fixtures/maps/smoke_map.png -H 'content-type: image/png' 'http://127.0.0.1:8080/v1/inpaint?fov_rings=2' -o out.png
+# docker/test.sh builds and tests it with podman on a machine without a registry (README there).
 FROM rust:1.95-bookworm AS build
 WORKDIR /src
 COPY Cargo.toml Cargo.lock ./
@@ -10,14 +12,21 @@ COPY src src
 COPY benches benches
 COPY clients clients
 COPY weights weights
-RUN cargo build --release --locked --bin mapmae-server
+# Cache mounts keep the crates and the compiled dependencies between builds (BuildKit, buildah),
+# so a change to the service recompiles the service only; the binary leaves the cache by `install`.
+RUN --mount=type=cache,target=/usr/local/cargo/registry \
+    --mount=type=cache,target=/src/target \
+    cargo build --release --locked --bin mapmae-server \
+    && install -m 0755 target/release/mapmae-server /usr/local/bin/mapmae-server
 
 FROM debian:bookworm-slim
+# curl: the HEALTHCHECK's probe. The service itself needs no package.
 RUN apt-get update && apt-get install -y --no-install-recommends curl ca-certificates \
     && rm -rf /var/lib/apt/lists/* && useradd --system --uid 10001 mapmae
-COPY --from=build /src/target/release/mapmae-server /usr/local/bin/mapmae-server
-COPY --from=build /src/weights /opt/mapmae/weights
-USER mapmae
+COPY --from=build /usr/local/bin/mapmae-server /usr/local/bin/mapmae-server
+# The default model only: the untrained placeholder is for checkouts that lack it.
+COPY --from=build /src/weights/mapmae-small /opt/mapmae/weights/mapmae-small
+USER 10001
 # Inside a container the service must listen on all interfaces; the host decides exposure.
 ENV MAPMAE_HOST=0.0.0.0 \
     MAPMAE_PORT=8080 \

@@ -1,5 +1,6 @@
 # Three replicas of the server behind HAProxy, on one host. From the repository root:
 #   docker compose -f docker/compose.yaml up --build
+#   podman-compose -f docker/compose.yaml up -d --build   (podman-compose 1.6; see README.md)
 #   curl -s http://127.0.0.1:8080/info
 # Only the load balancer is published, and only on the host's loopback; the replicas are
 # reachable inside the compose network alone, which is why they may listen on 0.0.0.0 there.
@@ -12,6 +13,9 @@ services:
       dockerfile: docker/Dockerfile
     image: mapmae:0.1.0
     deploy:
+      # `mode: replicated` is the default of the compose spec; podman-compose reads `replicas`
+      # only when it is written out.
+      mode: replicated
       replicas: 3
       resources:
         limits:
@@ -45,14 +49,26 @@ services:
     expose: ["8080"]
 
   lb:
-    image: haproxy:3.2
+    # Debian's HAProxy package in a local image (haproxy.Dockerfile): no registry needed.
+    build:
+      context: .
+      dockerfile: haproxy.Dockerfile
+    image: mapmae-haproxy:2.6
+    # Started with the replicas, not after them: HAProxy's own /health checks admit each replica
+    # when it is ready (and init-addr none lets it start before their names resolve), whereas a
+    # wait for `service_healthy` needs health checks that podman runs only under systemd.
     depends_on:
       mapmae:
-        condition: service_healthy
+        condition: service_started
     volumes:
       - ./haproxy.cfg:/usr/local/etc/haproxy/haproxy.cfg:ro
+    environment:
+      # The stats page (/stats, /stats;csv) on the container's interfaces, published below on
+      # the host's loopback only: which replicas are in the pool, and since when.
+      MAPMAE_LB_STATS_BIND: ":8404"
     ports:
-      - "127.0.0.1:8080:8080"
+      - "127.0.0.1:${MAPMAE_LB_PORT:-8080}:8080"
+      - "127.0.0.1:${MAPMAE_LB_STATS_PORT:-8404}:8404"
     read_only: true
     cap_drop: [ALL]
     security_opt: ["no-new-privileges:true"]

@@ -16,7 +16,7 @@
 //! entropy of the class distribution, or one minus its largest probability
 //! ([`UncertaintyMethod`]).
 
-use crate::engine::{Engine, EngineError, JobResult};
+use crate::engine::{Admission, Engine, EngineError, JobResult};
 use crate::grid::ClassMap;
 use crate::labels::LabelRule;
 use crate::mapio::{self, EffectiveMask, MapIoError, Modality, Palette, Prepared};
@@ -128,15 +128,15 @@ fn class_colours(rule: LabelRule, painted: &RgbImage) -> RgbImage {
 
 /// Every frame's unit-range output, in frame order.
 async fn frame_outputs(
-    engine: &Engine,
+    admitted: &Admission,
     prepared: &Prepared,
 ) -> Result<(Vec<Vec<f32>>, Timings), InferenceError> {
     let inputs = cpu_bound(|| frame_inputs(prepared));
-    let max = engine.config().max_batch;
+    let max = admitted.engine().config().max_batch;
     let mut timings = Timings::default();
     let mut outputs = Vec::with_capacity(inputs.len());
     for chunk in inputs.chunks(max) {
-        let r = engine.submit(chunk.to_vec()).await?;
+        let r = admitted.submit(chunk.to_vec()).await?;
         timings += Timings::from(&r);
         outputs.extend(r.outputs);
     }
@@ -156,8 +156,18 @@ pub async fn inpaint(
     prepared: &Prepared,
     with_probabilities: bool,
 ) -> Result<Inpainted, InferenceError> {
+    inpaint_admitted(&engine.admit()?, prepared, with_probabilities).await
+}
+
+/// [`inpaint`] as part of a request the engine has already admitted.
+async fn inpaint_admitted(
+    admitted: &Admission,
+    prepared: &Prepared,
+    with_probabilities: bool,
+) -> Result<Inpainted, InferenceError> {
+    let engine = admitted.engine();
     let side = engine.predictor().image_size();
-    let (outputs, timings) = frame_outputs(engine, prepared).await?;
+    let (outputs, timings) = frame_outputs(admitted, prepared).await?;
     let framing = &prepared.framed.framing;
     cpu_bound(|| {
         let raw: Vec<RgbImage> = outputs
@@ -297,7 +307,17 @@ pub async fn uncertainty(
     prepared: &Prepared,
     params: &UncertaintyParams,
 ) -> Result<Uncertainty, InferenceError> {
-    let mut u = uncertainty_raw(engine, prepared, params).await?;
+    params.validate()?;
+    uncertainty_admitted(&engine.admit()?, prepared, params).await
+}
+
+/// [`uncertainty`] as part of a request the engine has already admitted.
+async fn uncertainty_admitted(
+    admitted: &Admission,
+    prepared: &Prepared,
+    params: &UncertaintyParams,
+) -> Result<Uncertainty, InferenceError> {
+    let mut u = uncertainty_raw_admitted(admitted, prepared, params).await?;
     for (v, &k) in u.variance.iter_mut().zip(&prepared.input.known) {
         if k {
             *v = 0.0;
@@ -315,8 +335,20 @@ pub async fn uncertainty_raw(
     params: &UncertaintyParams,
 ) -> Result<Uncertainty, InferenceError> {
     params.validate()?;
+    uncertainty_raw_admitted(&engine.admit()?, prepared, params).await
+}
+
+/// [`uncertainty_raw`] as part of a request the engine has already admitted: however many
+/// jobs its samples and frames take, none of them can be refused.
+async fn uncertainty_raw_admitted(
+    admitted: &Admission,
+    prepared: &Prepared,
+    params: &UncertaintyParams,
+) -> Result<Uncertainty, InferenceError> {
+    params.validate()?;
+    let engine = admitted.engine();
     if params.method.needs_class_probabilities() {
-        return probability_uncertainty(engine, prepared, params.method).await;
+        return probability_uncertainty(admitted, prepared, params.method).await;
     }
     let side = engine.predictor().image_size();
     let hw = side * side;
@@ -342,7 +374,7 @@ pub async fn uncertainty_raw(
             chunks.push(samples.by_ref().take(per).collect::<Vec<_>>());
         }
         let answers =
-            futures_util::future::try_join_all(chunks.into_iter().map(|c| engine.submit(c)))
+            futures_util::future::try_join_all(chunks.into_iter().map(|c| admitted.submit(c)))
                 .await?;
         // The jobs ran at the same time: the wall time they took is the longest of each.
         let mut outputs = Vec::with_capacity(n);
@@ -396,12 +428,13 @@ fn mean_and_variance(outputs: &[Vec<f32>], hw: usize) -> (Vec<f32>, Vec<f32>) {
 
 /// The one-forward methods: the uncertainty of each pixel's class probabilities.
 async fn probability_uncertainty(
-    engine: &Engine,
+    admitted: &Admission,
     prepared: &Prepared,
     method: UncertaintyMethod,
 ) -> Result<Uncertainty, InferenceError> {
+    let engine = admitted.engine();
     check_method(engine, method)?;
-    let (outputs, timings) = frame_outputs(engine, prepared).await?;
+    let (outputs, timings) = frame_outputs(admitted, prepared).await?;
     cpu_bound(|| stitch_probability_uncertainty(engine, prepared, method, &outputs, timings))
 }
 
@@ -524,14 +557,16 @@ pub async fn predict_classes(
     if let Some(Spread::Unobserved(p) | Spread::Everywhere(p)) = &spread {
         p.validate()?;
     }
-    let out = inpaint(engine, prepared, false).await?;
+    // One admission for the prediction and its variance: a planning step is one request.
+    let admitted = engine.admit()?;
+    let out = inpaint_admitted(&admitted, prepared, false).await?;
     let mut timings = out.timings;
     let variance = match spread {
         None => None,
         Some(s) => {
             let u = match s {
-                Spread::Unobserved(p) => uncertainty(engine, prepared, &p).await?,
-                Spread::Everywhere(p) => uncertainty_raw(engine, prepared, &p).await?,
+                Spread::Unobserved(p) => uncertainty_admitted(&admitted, prepared, &p).await?,
+                Spread::Everywhere(p) => uncertainty_raw_admitted(&admitted, prepared, &p).await?,
             };
             timings += u.timings;
             Some(u.variance)

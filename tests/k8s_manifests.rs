@@ -528,8 +528,14 @@ fn compose_runs_three_checked_replicas_behind_a_loopback_balancer() {
         directive("option httpchk GET /health"),
         "HAProxy does not check /health"
     );
+    let starts = |d: &str| {
+        cfg.lines().any(|l| {
+            let words: Vec<&str> = l.split_whitespace().collect();
+            words.starts_with(&d.split_whitespace().collect::<Vec<_>>())
+        })
+    };
     assert!(
-        directive("server-template mapmae 3 mapmae:8080"),
+        starts("server-template mapmae 3 mapmae:8080"),
         "HAProxy does not balance over the three replicas"
     );
 

@@ -1,9 +1,11 @@
 //! `GET /info` names the served model's licence as its card (`README.md` beside the weights)
-//! states it, and says "unknown" rather than guessing when the card states none.
+//! states it, and says "unknown" rather than guessing when the card states none. It identifies
+//! the model (id, sha256, licence, config) without revealing where the host keeps it.
 
 mod common;
 
 use mapmae::server::{self, ServerConfig};
+use sha2::{Digest, Sha256};
 use std::path::Path;
 
 const UNKNOWN: &str = "unknown: see the model card";
@@ -85,4 +87,79 @@ fn licence_lines_are_read_in_the_forms_cards_use() {
         let dir = model_with_card(Some(card));
         assert_eq!(licence_of(dir.path()), want, "card {card:?}");
     }
+}
+
+/// Every string anywhere in a JSON value, with where it sits.
+fn strings(v: &serde_json::Value, at: &str, out: &mut Vec<(String, String)>) {
+    match v {
+        serde_json::Value::String(s) => out.push((at.to_string(), s.clone())),
+        serde_json::Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                strings(x, &format!("{at}[{i}]"), out);
+            }
+        }
+        serde_json::Value::Object(o) => {
+            for (k, x) in o {
+                strings(x, &format!("{at}.{k}"), out);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// A model in a directory whose path is distinctive, served through the router: `/info` must
+/// state its id, checksum, licence and config, and no string in it may name any part of the
+/// host's layout (the directory, its parent, the checkout the binary was built from).
+#[tokio::test]
+async fn info_identifies_the_model_without_any_host_path() {
+    let parent = tempfile::Builder::new()
+        .prefix("host-layout-secret-")
+        .tempdir()
+        .expect("temp dir");
+    let dir = parent.path().join("maps-model");
+    std::fs::create_dir(&dir).expect("model dir");
+    for entry in std::fs::read_dir(common::tiny_model_dir()).expect("tiny model") {
+        let entry = entry.expect("entry");
+        std::fs::copy(entry.path(), dir.join(entry.file_name())).expect("copy");
+    }
+    std::fs::write(dir.join("README.md"), "licence: MIT\n").expect("card");
+    let weights = std::fs::read(dir.join("model.safetensors")).expect("weights");
+    let want_sha = format!("{:x}", Sha256::digest(&weights));
+
+    let (app, _) = common::app_with(ServerConfig::for_model(dir.display().to_string())).await;
+    let (status, _, body) = common::send(&app, common::get("/info")).await;
+    assert_eq!(status, 200, "{}", String::from_utf8_lossy(&body));
+    let info: serde_json::Value = serde_json::from_slice(&body).expect("/info is JSON");
+    let model = &info["model"];
+    assert_eq!(model["id"], "maps-model");
+    assert_eq!(model["sha256"], want_sha.as_str());
+    assert_eq!(model["licence"], "MIT");
+    assert_eq!(
+        model["config"]["hidden_size"],
+        common::tiny_config().hidden_size
+    );
+
+    let mut found = Vec::new();
+    strings(&info, "info", &mut found);
+    let forbidden = [
+        dir.display().to_string(),
+        parent.path().display().to_string(),
+        "host-layout-secret".to_string(),
+        std::env::temp_dir().display().to_string(),
+        env!("CARGO_MANIFEST_DIR").to_string(),
+    ];
+    for (at, s) in &found {
+        for f in &forbidden {
+            assert!(!s.contains(f.as_str()), "{at} = {s:?} reveals {f:?}");
+        }
+        assert!(!s.starts_with('/'), "{at} = {s:?} is an absolute path");
+    }
+    // The default model too, whose directory is inside the checkout.
+    let (app, _) = common::app_with(ServerConfig::defaults()).await;
+    let (_, _, body) = common::send(&app, common::get("/info")).await;
+    let text = String::from_utf8_lossy(&body);
+    assert!(
+        !text.contains(env!("CARGO_MANIFEST_DIR")),
+        "/info of the default model names the checkout: {text}"
+    );
 }

@@ -3,20 +3,26 @@
 # MAPMAE_MODEL is set), exercises every endpoint, checks status codes and output sizes, stops it.
 #   tests/smoke.sh                      # builds with cargo if needed
 #   MAPMAE_MODEL=nearest tests/smoke.sh # against a baseline
+#   SMOKE_BASE=http://127.0.0.1:18080 tests/smoke.sh  # a server already running (a container):
+#                                       # started and stopped by whoever started it
 # Loopback only; exits non-zero on the first failed check.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PORT="${SMOKE_PORT:-18080}"
-BASE="http://127.0.0.1:${PORT}"
-BIN="${MAPMAE_SERVER_BIN:-target/release/mapmae-server}"
-[ -x "$BIN" ] || cargo build --release --bin mapmae-server
+BASE="${SMOKE_BASE:-http://127.0.0.1:${PORT}}"
 WORK="$(mktemp -d)"
 trap '[ -n "${PID:-}" ] && kill "$PID" 2>/dev/null; rm -rf "$WORK"' EXIT
-"$BIN" --port "$PORT" >"$WORK/server.log" 2>&1 &
-PID=$!
+if [ -z "${SMOKE_BASE:-}" ]; then
+  BIN="${MAPMAE_SERVER_BIN:-target/release/mapmae-server}"
+  [ -x "$BIN" ] || cargo build --release --bin mapmae-server
+  "$BIN" --port "$PORT" >"$WORK/server.log" 2>&1 &
+  PID=$!
+else
+  : >"$WORK/server.log"
+fi
 for _ in $(seq 1 120); do
   curl -sf "$BASE/health" >/dev/null 2>&1 && break
-  kill -0 "$PID" 2>/dev/null || { cat "$WORK/server.log"; echo "server died"; exit 1; }
+  [ -z "${PID:-}" ] || kill -0 "$PID" 2>/dev/null || { cat "$WORK/server.log"; echo "server died"; exit 1; }
   sleep 0.5
 done
 fail() { echo "FAIL: $*"; cat "$WORK/server.log" | tail -20; exit 1; }
@@ -77,7 +83,9 @@ check "50 MB body -> 413" 413 "$(code "$WORK/e4" --data-binary @"$WORK/big.bin" 
 check "unknown route -> 404" 404 "$(code "$WORK/e5" "$BASE/v2/nothing")"
 check "still serving" 200 "$(code "$WORK/live2" "$BASE/health")"
 
-kill -TERM "$PID"
-wait "$PID" || fail "server did not exit cleanly on SIGTERM"
-PID=
+if [ -n "${PID:-}" ]; then
+  kill -TERM "$PID"
+  wait "$PID" || fail "server did not exit cleanly on SIGTERM"
+  PID=
+fi
 echo "smoke: $pass passed, 0 failed"

@@ -8,11 +8,12 @@
 //! way the model's size favours ([`Layout`]: one multi-threaded forward for a big model, one
 //! single-threaded forward per core for a small one). The MAE batches maps with *different*
 //! visible-patch counts exactly (flattened tokens, see `model::layers`), so any queued jobs can
-//! share a forward; a job is never split, so the n noise samples of one uncertainty request
-//! always run in one batch.
+//! share a forward; a job is never split. Admission is per request, not per job
+//! ([`Admission`]): a request that needs several jobs is refused whole or served whole, so under
+//! overload a many-job request is refused no more often than a one-job one.
 
 mod layout;
 mod queue;
 
 pub use layout::{Layout, ONE_THREAD_BELOW_PARAMETERS};
-pub use queue::{Engine, EngineConfig, EngineError, JobResult};
+pub use queue::{Admission, Engine, EngineConfig, EngineError, JobResult};

@@ -17,7 +17,10 @@ pub struct EngineConfig {
     pub threads: usize,
     /// Most samples (maps) in one forward.
     pub max_batch: usize,
-    /// Most jobs waiting in the queue; one more is refused with `Overloaded`.
+    /// Most requests admitted to the model at once (their jobs waiting or computing); one more
+    /// is refused with `Overloaded`. Requests, not jobs: a request is admitted whole, so one
+    /// that needs several jobs (the noise samples split over the workers, the tiles of a large
+    /// map, a plan's prediction and its uncertainty) is never refused halfway.
     pub queue_depth: usize,
     /// Most a job waits, from its arrival, for others to join its batch while a worker is
     /// idle; zero takes whatever is queued at once. It only matters at low load: under load
@@ -39,7 +42,7 @@ impl Default for EngineConfig {
 
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum EngineError {
-    #[error("the inference queue is full ({depth} jobs waiting); retry shortly")]
+    #[error("the inference queue is full ({depth} requests admitted); retry shortly")]
     Overloaded { depth: usize },
     #[error("the server is shutting down")]
     ShuttingDown,
@@ -70,6 +73,8 @@ struct Entry {
 struct State {
     queue: VecDeque<Entry>,
     closed: bool,
+    /// Live [`Admission`]s: what `queue_depth` bounds.
+    admitted: usize,
 }
 
 struct Inner {
@@ -103,6 +108,7 @@ impl Engine {
             state: Mutex::new(State {
                 queue: VecDeque::new(),
                 closed: false,
+                admitted: 0,
             }),
             wake: Condvar::new(),
             ready: AtomicBool::new(false),
@@ -166,47 +172,41 @@ impl Engine {
         self.inner.state.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    /// Queues one job and waits for its answer. Refuses at once when the queue is full or
-    /// the engine is shutting down. Dropping the returned future withdraws the job.
-    pub async fn submit(&self, inputs: Vec<PredictInput>) -> Result<JobResult, EngineError> {
-        if inputs.len() > self.inner.cfg.max_batch {
-            return Err(EngineError::TooLarge {
-                samples: inputs.len(),
-                max: self.inner.cfg.max_batch,
+    /// Admits one request to the model, or refuses it at once when `queue_depth` requests are
+    /// already admitted or the engine is shutting down. Every job the request then submits
+    /// through the [`Admission`] is queued without another check, until it is dropped.
+    pub fn admit(&self) -> Result<Admission, EngineError> {
+        let mut st = self.lock();
+        if st.closed {
+            return Err(EngineError::ShuttingDown);
+        }
+        if st.admitted >= self.inner.cfg.queue_depth {
+            metrics::counter!("mapmae_engine_rejected_total").increment(1);
+            return Err(EngineError::Overloaded {
+                depth: self.inner.cfg.queue_depth,
             });
         }
-        let (tx, rx) = oneshot::channel();
-        {
-            let mut st = self.lock();
-            if st.closed {
-                return Err(EngineError::ShuttingDown);
-            }
-            if st.queue.len() >= self.inner.cfg.queue_depth {
-                metrics::counter!("mapmae_engine_rejected_total").increment(1);
-                return Err(EngineError::Overloaded {
-                    depth: self.inner.cfg.queue_depth,
-                });
-            }
-            st.queue.push_back(Entry {
-                inputs,
-                tx,
-                enqueued: Instant::now(),
-            });
-            metrics::gauge!("mapmae_queue_size").increment(1.0);
-        }
-        // Every worker re-checks: an idle one may take the job, and one holding a batch open
-        // for `batch_wait` may now have enough to start.
-        self.inner.wake.notify_all();
-        rx.await.map_err(|_| EngineError::Internal)?
+        st.admitted += 1;
+        metrics::gauge!("mapmae_admitted_requests").increment(1.0);
+        Ok(Admission {
+            engine: self.clone(),
+        })
     }
 
-    /// Stops admitting; queued jobs still run. `join` waits for the workers to finish them.
+    /// A request of one job: admits it, queues the job and waits for its answer. Dropping the
+    /// returned future withdraws the job.
+    pub async fn submit(&self, inputs: Vec<PredictInput>) -> Result<JobResult, EngineError> {
+        self.admit()?.submit(inputs).await
+    }
+
+    /// Stops admitting; queued jobs, and those admitted requests still submit, still run.
+    /// `join` waits for the workers to finish them.
     pub fn close(&self) {
         self.lock().closed = true;
         self.inner.wake.notify_all();
     }
 
-    /// Closes and waits until every queued job has been answered.
+    /// Closes and waits until every admitted request is over and every queued job answered.
     pub fn join(&self) {
         self.close();
         let handles: Vec<_> =
@@ -217,15 +217,64 @@ impl Engine {
     }
 }
 
+/// One request's place in the engine, from its first job to its last answer. Its jobs are
+/// queued unconditionally (only [`Engine::admit`] refuses), so a request admitted under load
+/// gets all of its forwards, and the workers keep running after [`Engine::close`] until every
+/// admission is dropped.
+pub struct Admission {
+    engine: Engine,
+}
+
+impl Admission {
+    pub fn engine(&self) -> &Engine {
+        &self.engine
+    }
+
+    /// Queues one job of the admitted request and waits for its answer. Dropping the returned
+    /// future withdraws the job.
+    pub async fn submit(&self, inputs: Vec<PredictInput>) -> Result<JobResult, EngineError> {
+        let inner = &self.engine.inner;
+        if inputs.len() > inner.cfg.max_batch {
+            return Err(EngineError::TooLarge {
+                samples: inputs.len(),
+                max: inner.cfg.max_batch,
+            });
+        }
+        let (tx, rx) = oneshot::channel();
+        self.engine.lock().queue.push_back(Entry {
+            inputs,
+            tx,
+            enqueued: Instant::now(),
+        });
+        metrics::gauge!("mapmae_queue_size").increment(1.0);
+        // Every worker re-checks: an idle one may take the job, and one holding a batch open
+        // for `batch_wait` may now have enough to start.
+        inner.wake.notify_all();
+        rx.await.map_err(|_| EngineError::Internal)?
+    }
+}
+
+impl Drop for Admission {
+    fn drop(&mut self) {
+        let mut st = self.engine.lock();
+        st.admitted = st.admitted.saturating_sub(1);
+        drop(st);
+        metrics::gauge!("mapmae_admitted_requests").decrement(1.0);
+        // A closed engine's workers wait for the last admission before they stop.
+        self.engine.inner.wake.notify_all();
+    }
+}
+
 /// Takes the next batch: whole jobs in FIFO order while their samples fit `max_batch`,
 /// skipping (and counting) jobs whose caller is gone. While the batch is not full it stays
-/// open until its oldest job has waited `batch_wait`. None once closed and drained.
+/// open until its oldest job has waited `batch_wait`. None once closed, drained, and no
+/// admitted request can submit more.
 fn next_batch(inner: &Inner) -> Option<Vec<Entry>> {
     let mut st = inner.state.lock().unwrap_or_else(|p| p.into_inner());
     loop {
         drop_withdrawn(&mut st.queue);
         let Some(oldest) = st.queue.front().map(|e| e.enqueued) else {
-            if st.closed {
+            if st.closed && st.admitted == 0 {
                 return None;
             }
             st = inner.wake.wait(st).unwrap_or_else(|p| p.into_inner());
@@ -574,6 +623,70 @@ mod tests {
                 .await,
             Err(EngineError::TooLarge { samples: 5, max: 4 })
         ));
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn an_admitted_request_is_never_refused_halfway_and_others_wait_their_turn() {
+        // A slow worker and room for one request: the admitted one queues four jobs at once
+        // (more than the depth), all answered; a second request is refused whole meanwhile.
+        let p = slow(60);
+        let engine = Engine::start(
+            p.clone(),
+            EngineConfig {
+                workers: 1,
+                max_batch: 1,
+                queue_depth: 1,
+                ..EngineConfig::default()
+            },
+        );
+        let admitted = engine.admit().unwrap();
+        let jobs =
+            futures_util::future::join_all((0..4).map(|i| admitted.submit(vec![input(i as f32)])));
+        let refused = async {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+            engine.submit(vec![input(9.0)]).await
+        };
+        let (answers, refused) = tokio::join!(jobs, refused);
+        for (i, a) in answers.into_iter().enumerate() {
+            assert_eq!(a.unwrap().outputs[0][0], i as f32, "job {i}");
+        }
+        assert_eq!(refused.unwrap_err(), EngineError::Overloaded { depth: 1 });
+        assert!(matches!(
+            engine.admit(),
+            Err(EngineError::Overloaded { .. })
+        ));
+        drop(admitted);
+        assert_eq!(
+            engine.submit(vec![input(5.0)]).await.unwrap().outputs[0][0],
+            5.0
+        );
+        assert_eq!(p.calls.load(Ordering::SeqCst), 5, "the refused request ran");
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_closed_engine_finishes_admitted_requests_before_its_workers_stop() {
+        let p = slow(20);
+        let engine = Engine::start(p, EngineConfig::default());
+        let admitted = engine.admit().unwrap();
+        engine.close();
+        assert_eq!(engine.admit().err(), Some(EngineError::ShuttingDown));
+        // Submitted after the close, as a tiled request's second frame would be.
+        for i in 0..3 {
+            let r = admitted.submit(vec![input(i as f32)]).await.unwrap();
+            assert_eq!(r.outputs[0][0], i as f32);
+        }
+        let e = engine.clone();
+        let joined = tokio::task::spawn_blocking(move || e.join());
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        assert!(
+            !joined.is_finished(),
+            "the workers stopped under a live admission"
+        );
+        drop(admitted);
+        tokio::time::timeout(Duration::from_secs(5), joined)
+            .await
+            .expect("workers stop once the last admission is dropped")
+            .unwrap();
     }
 
     fn waiting(wait_ms: u64, max_batch: usize) -> EngineConfig {

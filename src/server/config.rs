@@ -44,7 +44,8 @@ pub struct ServerConfig {
     /// Most requests in flight (decoding, queued or computing); one more gets 429 at once.
     #[arg(long, env = "MAPMAE_MAX_CONCURRENT", default_value_t = 128)]
     pub max_concurrent: usize,
-    /// Most jobs waiting for the model; one more gets 429 at once.
+    /// Most requests admitted to the model at once (waiting for it or computing); one more
+    /// gets 429 at once. A request is admitted whole, however many jobs it needs.
     #[arg(long, env = "MAPMAE_QUEUE_DEPTH", default_value_t = 64)]
     pub queue_depth: usize,
     /// Largest request body, in bytes.
@@ -77,9 +78,14 @@ pub struct ServerConfig {
     /// other sites' pages from reading the answers.
     #[arg(long = "cors-origin", env = "MAPMAE_CORS_ORIGIN", value_delimiter = ',', value_parser = parse_origin)]
     pub cors_origins: Vec<HeaderValue>,
-    /// Log as JSON lines instead of text.
+    /// Log as JSON lines instead of text (one object per line, for log collectors).
     #[arg(long, env = "MAPMAE_JSON_LOGS", default_value_t = false)]
     pub json_logs: bool,
+    /// Seconds between the INFO summaries of the requests answered (counts by status class,
+    /// mean and largest latency). Each request's own line is logged at DEBUG (target
+    /// `mapmae::access`).
+    #[arg(long, env = "MAPMAE_LOG_SUMMARY_S", default_value_t = 60, value_parser = clap::value_parser!(u64).range(1..=86_400))]
+    pub log_summary_s: u64,
 }
 
 impl ServerConfig {

@@ -58,15 +58,20 @@ fn describe() {
     );
     describe_histogram!("mapmae_batch_size", "Maps per forward");
     describe_gauge!("mapmae_queue_size", "Jobs waiting for the model");
+    describe_gauge!(
+        "mapmae_admitted_requests",
+        "Requests admitted to the model (jobs waiting or computing)"
+    );
     describe_counter!(
         "mapmae_engine_rejected_total",
-        "Jobs refused because the queue was full"
+        "Requests refused because --queue-depth requests were admitted"
     );
     describe_counter!(
         "mapmae_engine_dropped_total",
         "Queued jobs withdrawn by their caller"
     );
     metrics::gauge!("mapmae_queue_size").set(0.0);
+    metrics::gauge!("mapmae_admitted_requests").set(0.0);
     metrics::counter!("mapmae_engine_rejected_total").absolute(0);
     metrics::counter!("mapmae_engine_dropped_total").absolute(0);
     for e in ENDPOINTS {

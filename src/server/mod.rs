@@ -1,6 +1,7 @@
 //! The HTTP service: axum routes over the engine, the map I/O and the planners. It owns no
 //! algorithm; each handler maps a request to library calls and their answers (or errors) back.
 
+pub mod access;
 pub mod config;
 pub mod error;
 pub mod extract;
@@ -30,8 +31,7 @@ use tokio::sync::Semaphore;
 use tower_http::catch_panic::CatchPanicLayer;
 use tower_http::cors::{AllowOrigin, CorsLayer};
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
-use tower_http::trace::{DefaultOnResponse, TraceLayer};
-use tracing::Level;
+use tower_http::trace::TraceLayer;
 use utoipa_swagger_ui::SwaggerUi;
 
 pub use config::{ApiKey, ServerConfig};
@@ -108,7 +108,6 @@ pub fn load_predictor(
             Arc::new(Baseline::new(kind, size, patch)),
             ModelInfo {
                 id: id.into(),
-                source: "built-in baseline".into(),
                 sha256: String::new(),
                 learned: false,
                 licence: "Apache-2.0".into(),
@@ -165,7 +164,6 @@ pub fn load_predictor(
     });
     let info = ModelInfo {
         id: id.clone(),
-        source: dir.display().to_string(),
         sha256: sha256_file(&dir.join("model.safetensors")),
         learned: true,
         licence,
@@ -236,6 +234,7 @@ pub fn build_state(
     );
     Arc::new(AppState {
         engine,
+        access: Arc::default(),
         limits: DecodeLimits {
             max_pixels: config.max_pixels,
         },
@@ -344,7 +343,7 @@ pub fn router(state: SharedState) -> Router {
         .layer(
             TraceLayer::new_for_http()
                 .make_span_with(request_span)
-                .on_response(DefaultOnResponse::new().level(Level::INFO)),
+                .on_response(access::AccessLog(state.access.clone())),
         )
         .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
         .with_state(state)
@@ -442,6 +441,11 @@ pub async fn serve(
     tracing::info!(%bound, "listening");
     on_bound(bound);
     let engine = state.engine.clone();
+    let access = state.access.clone();
+    let summary_s = state.config.log_summary_s;
+    let summaries = access
+        .clone()
+        .spawn_summaries(Duration::from_secs(summary_s));
     let http = http1_builder(&state.config);
     let app = router(state);
     let graceful = GracefulShutdown::new();
@@ -482,6 +486,9 @@ pub async fn serve(
     engine.mark_draining();
     graceful.shutdown().await;
     let _ = tokio::task::spawn_blocking(move || engine.join()).await;
+    summaries.abort();
+    // The last, partial window: what the drain answered.
+    access.log(summary_s);
     Ok(())
 }
 

@@ -18,6 +18,7 @@ use crate::mapio::DecodeLimits;
 
 pub struct AppState {
     pub engine: Engine,
+    pub access: Arc<super::access::AccessSummary>,
     pub config: ServerConfig,
     pub limits: DecodeLimits,
     pub permits: Arc<Semaphore>,

@@ -30,6 +30,12 @@ pub struct RetryPolicy {
     /// Also retry 503 (warming up / shutting down); off by default, since a load test counts 503
     /// as a server failure.
     pub retry_unavailable: bool,
+    /// Also retry what a replica's failure looks like through a load balancer: no answer at all
+    /// (reset, refused), 502, 503, and a 504 that is not the server's own deadline (no API
+    /// error shape). Every request of the API is a pure function of its body, so sending it
+    /// again, to whichever replica the balancer picks, cannot do anything twice. Off by
+    /// default: against one server these are failures a load test must count.
+    pub retry_failover: bool,
 }
 
 impl Default for RetryPolicy {
@@ -39,6 +45,7 @@ impl Default for RetryPolicy {
             base_delay: Duration::from_millis(100),
             max_delay: Duration::from_secs(4),
             retry_unavailable: false,
+            retry_failover: false,
         }
     }
 }
@@ -47,7 +54,10 @@ impl RetryPolicy {
     pub fn should_retry(&self, e: &ClientError) -> bool {
         match e.status() {
             Some(429) => true,
-            Some(503) => self.retry_unavailable,
+            Some(503) => self.retry_unavailable || self.retry_failover,
+            Some(502) => self.retry_failover,
+            Some(504) => self.retry_failover && e.error_type().is_none(),
+            None => self.retry_failover && e.is_transport(),
             _ => false,
         }
     }
@@ -90,6 +100,16 @@ impl<T> Retried<T> {
         self.attempts
             .iter()
             .filter(|a| a.status == Some(429))
+            .count()
+    }
+
+    /// Tries before the last that failed for another reason than a 429: what
+    /// [`RetryPolicy::retry_failover`] sent again.
+    pub fn failover_retries(&self) -> usize {
+        let before_last = self.attempts.len().saturating_sub(1);
+        self.attempts[..before_last]
+            .iter()
+            .filter(|a| a.status != Some(429))
             .count()
     }
 }
@@ -184,6 +204,7 @@ mod tests {
             base_delay: Duration::from_millis(100),
             max_delay: Duration::from_millis(800),
             retry_unavailable: false,
+            retry_failover: false,
         };
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let ra = Duration::from_secs(1);
@@ -231,6 +252,35 @@ mod tests {
         assert!(!p.should_retry(&bad));
     }
 
+    #[test]
+    fn failover_retries_what_a_dying_replica_causes_and_nothing_the_server_decided() {
+        let status = |status: u16, error_type: Option<ErrorKind>| ClientError::Status {
+            path: "/v1/inpaint".into(),
+            status,
+            error: "x".into(),
+            error_type,
+            retry_after: None,
+        };
+        let proxy_502 = status(502, None);
+        let proxy_504 = status(504, None);
+        let lb_503 = status(503, None);
+        let deadline_504 = status(504, Some(ErrorKind::Timeout));
+        let invalid = status(422, Some(ErrorKind::Validation));
+        let internal = status(500, Some(ErrorKind::Internal));
+        let off = RetryPolicy::default();
+        let on = RetryPolicy {
+            retry_failover: true,
+            ..RetryPolicy::default()
+        };
+        for e in [&proxy_502, &proxy_504, &lb_503] {
+            assert!(!off.should_retry(e), "{e} retried without failover");
+            assert!(on.should_retry(e), "{e} not retried with failover");
+        }
+        for e in [&deadline_504, &invalid, &internal] {
+            assert!(!on.should_retry(e), "{e} retried");
+        }
+    }
+
     #[tokio::test]
     async fn with_retry_retries_429_until_success_and_bounds_attempts() {
         let policy = RetryPolicy {
@@ -238,6 +288,7 @@ mod tests {
             base_delay: Duration::from_millis(1),
             max_delay: Duration::from_millis(2),
             retry_unavailable: false,
+            retry_failover: false,
         };
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let calls = AtomicU32::new(0);

@@ -77,6 +77,11 @@ struct Args {
     /// Attempts per request, the first included (429s are retried after Retry-After + jitter).
     #[arg(long, default_value_t = 8)]
     max_attempts: u32,
+    /// Also retry (within --max-attempts) what a replica's failure behind a load balancer
+    /// looks like: no answer, 502, 503, and a 504 that is not the server's own deadline. For
+    /// failover tests; without it those count as lost or 5xx.
+    #[arg(long)]
+    retry_failover: bool,
     /// Per-attempt client timeout.
     #[arg(long, default_value = "60s", value_parser = load::parse_duration)]
     timeout: Duration,
@@ -134,6 +139,7 @@ impl Args {
         c.samples = self.samples;
         c.retry = RetryPolicy {
             max_attempts: self.max_attempts,
+            retry_failover: self.retry_failover,
             ..RetryPolicy::default()
         };
         c.timeout = self.timeout;

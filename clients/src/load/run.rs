@@ -104,6 +104,7 @@ fn settle<T>(
     check: impl FnOnce(T) -> Result<(RgbImage, ServerTiming), Mismatch>,
 ) -> Option<RgbImage> {
     let rejections = r.rejections() as u64;
+    res.tally.failover_retries += r.failover_retries() as u64;
     let acc = res.endpoints.entry(call.name()).or_default();
     acc.rejections_429 += rejections;
     res.tally.rejections_429 += rejections;

@@ -95,6 +95,9 @@ pub struct Tally {
     pub dropped_arrivals: u64,
     /// No answer at all (connection refused or reset, client timeout).
     pub lost: u64,
+    /// Tries sent again after no answer or a balancer's 5xx (`--retry-failover`; attempts,
+    /// not requests).
+    pub failover_retries: u64,
     /// 200 answers that failed a check (malformed, wrong known pixels, wrong mask report).
     pub mismatched: u64,
     /// 200 answers that carried another request's marker.
@@ -113,6 +116,7 @@ impl Tally {
         self.abandoned_at_deadline += o.abandoned_at_deadline;
         self.dropped_arrivals += o.dropped_arrivals;
         self.lost += o.lost;
+        self.failover_retries += o.failover_retries;
         self.mismatched += o.mismatched;
         self.mixed_up += o.mixed_up;
         for (k, v) in &o.errors_by_status {
@@ -323,7 +327,8 @@ impl LoadReport {
         out.push_str(&format!(
             "\n{:.1} s, {:.1} req/s overall; issued {}, ok {} ({} after a 429), 429 answers {}, \
              gave up after 429 {}, abandoned at the end {}, dropped arrivals {}; lost {}, \
-             mismatched {}, mixed up {}, 5xx {}, errors by status {:?}; load generator CPU {}.\n",
+             sent again after a failover {}, mismatched {}, mixed up {}, 5xx {}, errors by \
+             status {:?}; load generator CPU {}.\n",
             self.wall_s,
             self.throughput_rps,
             t.issued,
@@ -334,6 +339,7 @@ impl LoadReport {
             t.abandoned_at_deadline,
             t.dropped_arrivals,
             t.lost,
+            t.failover_retries,
             t.mismatched,
             t.mixed_up,
             t.server_errors(),

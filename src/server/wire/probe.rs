@@ -15,12 +15,13 @@ pub struct Status {
     pub status: ProbeStatus,
 }
 
-/// Facts about the served model, for `/info` and the responses.
+/// Facts about the served model, for `/info` and the responses. It names the model (its
+/// directory's name, or the baseline's), never where it was loaded from: a caller needs to know
+/// which weights answer and under which licence, not the layout of the host that serves them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct ModelInfo {
+    /// The model directory's name (`mapmae-small`), or the baseline's (`nearest`).
     pub id: String,
-    /// Where it was loaded from.
-    pub source: String,
     /// sha256 of model.safetensors (empty for baselines).
     pub sha256: String,
     pub learned: bool,
