@@ -133,8 +133,9 @@ record "container: uid 10001, read-only root filesystem, default model $(jq -r '
 drain_dir="$STATE/drain"
 rm -rf "$drain_dir" && mkdir -p "$drain_dir"
 for i in $(seq 1 8); do
-  curl -s -o "$drain_dir/$i.png" -w '%{http_code}' --data-binary @tests/fixtures/maps/smoke_map.png \
-    -H 'content-type: image/png' "$BASE/v1/uncertainty?fov_rings=3&n=32&seed=$i" >"$drain_dir/$i.code" &
+  (curl -s -o "$drain_dir/$i.png" -w '%{http_code}' --data-binary @tests/fixtures/maps/smoke_map.png \
+    -H 'content-type: image/png' "$BASE/v1/uncertainty?fov_rings=3&n=32&seed=$i" >"$drain_dir/$i.code"
+  now_ms >"$drain_dir/$i.end") &
 done
 sleep 0.5
 t_term=$(now_ms)
@@ -150,9 +151,11 @@ for i in $(seq 1 8); do
   head -c 8 "$drain_dir/$i.png" | od -An -tx1 | grep -q "89 50 4e 47" || fail "request $i: not a PNG"
 done
 [ "$after" != 200 ] || fail "a request after SIGTERM was answered 200"
+in_flight=$(cat "$drain_dir"/*.end | awk -v t="$t_term" '$1 > t' | wc -l)
+[ "$in_flight" -gt 0 ] || fail "every request was done before SIGTERM: nothing drained"
 code=$(podman inspect mapmae-test --format '{{.State.ExitCode}}')
 [ "$code" = 0 ] || fail "exit code $code after SIGTERM"
-record "SIGTERM drain: 8 of 8 in-flight uncertainty requests answered 200, /health after the signal: ${after:-000}, exit 0, $((t_done - t_term)) ms from SIGTERM to exit"
+record "SIGTERM drain: 8 of 8 uncertainty requests answered 200 ($in_flight of them still running at the signal), /health after the signal: ${after:-000}, exit 0, $((t_done - t_term)) ms from SIGTERM to exit"
 podman rm -f mapmae-test >/dev/null
 
 # --- Compose: 3 replicas behind HAProxy ---------------------------------------------------------
@@ -166,13 +169,14 @@ compose() { "$VENV/bin/podman-compose" -f "$ROOT/docker/compose.yaml" "$@"; }
 [ -x "$LOAD_BIN" ] || nice -n 5 cargo build --release -p mapmae-clients --bin mapmae-load
 STATS="http://127.0.0.1:$LB_STATS_PORT/stats;csv"
 
-# Each server slot's address and status from HAProxy's stats, "addr status" per line.
+# Each server slot's status and address from HAProxy's stats, "status addr" per line (the
+# status may be two words, "UP 1/2"; the address is last).
 lb_servers() {
   curl -sf --max-time 2 "$STATS" | awk -F, '
     NR == 1 { for (i = 1; i <= NF; i++) { k = $i; sub(/^# /, "", k); col[k] = i } }
-    $1 == "mapmae" && $2 != "BACKEND" { a = $col["addr"]; sub(/:.*/, "", a); print a, $col["status"] }'
+    $1 == "mapmae" && $2 != "BACKEND" { a = $col["addr"]; sub(/:.*/, "", a); print $col["status"], a }'
 }
-lb_up_count() { lb_servers | awk '$2 == "UP"' | wc -l; }
+lb_up_count() { lb_servers | awk '$1 == "UP" && $2 != ""' | wc -l; }
 ip_of() { podman inspect "$1" --format '{{range .NetworkSettings.Networks}}{{.IPAddress}}{{end}}'; }
 wait_up() { # count, seconds
   local deadline=$(($(now_ms) + $2 * 1000))
@@ -209,7 +213,7 @@ load() { # name, seconds
 time_out_of_pool() {
   local t0 deadline
   t0=$1 deadline=$(($(now_ms) + 30000))
-  while lb_servers | awk -v ip="$2" '$1 == ip && $2 ~ /^UP/ {found = 1} END {exit !found}'; do
+  while lb_servers | awk -v ip="$2" '$NF == ip && $1 == "UP" {found = 1} END {exit !found}'; do
     [ "$(now_ms)" -lt "$deadline" ] || return 1
     sleep 0.05
   done

@@ -217,7 +217,7 @@ impl Balancer {
         let until = Instant::now() + limit;
         loop {
             let states = self.states(http).await;
-            if states.get(server).is_some_and(|s| want(s)) {
+            if states.get(server).is_some_and(|s| want(s.as_str())) {
                 return Instant::now();
             }
             assert!(
