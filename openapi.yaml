@@ -1849,10 +1849,12 @@ components:
       - occupancy
     ModelInfo:
       type: object
-      description: Facts about the served model, for `/info` and the responses.
+      description: |-
+        Facts about the served model, for `/info` and the responses. It names the model (its
+        directory's name, or the baseline's), never where it was loaded from: a caller needs to know
+        which weights answer and under which licence, not the layout of the host that serves them.
       required:
       - id
-      - source
       - sha256
       - learned
       - licence
@@ -1864,6 +1866,7 @@ components:
           - 'null'
         id:
           type: string
+          description: The model directory's name (`mapmae-small`), or the baseline's (`nearest`).
         label_bias:
           type: array
           items:
@@ -1887,9 +1890,6 @@ components:
         sha256:
           type: string
           description: sha256 of model.safetensors (empty for baselines).
-        source:
-          type: string
-          description: Where it was loaded from.
         untrained:
           type: boolean
           description: 'True for random (untrained) weights: predictions are noise.'
