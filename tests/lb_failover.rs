@@ -10,7 +10,8 @@
 //! clients retry what a dying replica causes (no answer, the balancer's 502/503/504): with that,
 //! no answer may be lost or mismatched, and the dead replica must leave the pool within the
 //! checks' detection window. `MAPMAE_FAILOVER_NO_RETRY=1` turns the retry off, to see that the
-//! kill does cost answers without it.
+//! kill does cost answers without it. A body over the payload limit must get its 413 through
+//! the balancer every time.
 //!
 //! Needs `haproxy` (Debian's package; `.ci/run` installs it) or `MAPMAE_HAPROXY` naming it.
 
@@ -392,6 +393,22 @@ async fn a_replica_killed_or_restarted_under_load_costs_no_answer_through_the_ba
     for name in ["mapmae1", "mapmae2", "mapmae3"] {
         lb.wait_for(&http, name, |s| s == "UP", Duration::from_secs(30))
             .await;
+    }
+
+    // A body over the replicas' payload limit gets their 413, every time: refused by the
+    // balancer from its declared length, before a replica could close on a half-sent body.
+    let oversized = vec![0u8; 8 * 1024 * 1024 + 1];
+    for _ in 0..4 {
+        let r = http
+            .post(format!("{}/v1/inpaint", lb.url))
+            .header("content-type", "image/png")
+            .body(oversized.clone())
+            .send()
+            .await
+            .expect("an answer to an oversized body");
+        assert_eq!(r.status(), 413);
+        let body: serde_json::Value = r.json().await.expect("the API's error shape");
+        assert_eq!(body["error_type"], "payload_too_large");
     }
 
     // Each request's answer, from one replica directly, before any load.
