@@ -397,18 +397,29 @@ async fn a_replica_killed_or_restarted_under_load_costs_no_answer_through_the_ba
 
     // A body over the replicas' payload limit gets their 413, every time: refused by the
     // balancer from its declared length, before a replica could close on a half-sent body.
-    let oversized = vec![0u8; 8 * 1024 * 1024 + 1];
-    for _ in 0..4 {
-        let r = http
-            .post(format!("{}/v1/inpaint", lb.url))
-            .header("content-type", "image/png")
-            .body(oversized.clone())
-            .send()
-            .await
-            .expect("an answer to an oversized body");
-        assert_eq!(r.status(), 413);
-        let body: serde_json::Value = r.json().await.expect("the API's error shape");
-        assert_eq!(body["error_type"], "payload_too_large");
+    // curl's way (50 MB, `Expect: 100-continue`, waiting for it): without the balancer's own
+    // check, 4 of 8 such tries got only HAProxy's `100 Continue` and no final answer.
+    let big = tempfile::NamedTempFile::new().expect("temp file");
+    std::fs::write(big.path(), vec![0u8; 50 * 1024 * 1024]).expect("50 MB");
+    for _ in 0..6 {
+        let out = Command::new("curl")
+            .args([
+                "-s",
+                "-w",
+                "\\n%{http_code}",
+                "-H",
+                "content-type: image/png",
+            ])
+            .arg("--data-binary")
+            .arg(format!("@{}", big.path().display()))
+            .arg(format!("{}/v1/inpaint", lb.url))
+            .output()
+            .expect("curl runs");
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            text.ends_with("\n413") && text.contains("\"error_type\":\"payload_too_large\""),
+            "an oversized body through the balancer got {text:?}"
+        );
     }
 
     // Each request's answer, from one replica directly, before any load.
