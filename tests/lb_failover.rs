@@ -13,7 +13,8 @@
 //! kill does cost answers without it. A body over the payload limit must get its 413 through
 //! the balancer every time.
 //!
-//! Needs `haproxy` (Debian's package; `.ci/run` installs it) or `MAPMAE_HAPROXY` naming it.
+//! Needs `haproxy` (Debian's package; `.ci/run` installs it) or `MAPMAE_HAPROXY` naming it, and
+//! curl (as `tests/smoke.sh` does) for the oversized-body check.
 
 mod common;
 
