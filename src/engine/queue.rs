@@ -75,6 +75,8 @@ struct State {
     closed: bool,
     /// Live [`Admission`]s: what `queue_depth` bounds.
     admitted: usize,
+    /// Workers waiting for work: a worker leaves them their share of what is queued.
+    idle: usize,
 }
 
 struct Inner {
@@ -109,6 +111,7 @@ impl Engine {
                 queue: VecDeque::new(),
                 closed: false,
                 admitted: 0,
+                idle: 0,
             }),
             wake: Condvar::new(),
             ready: AtomicBool::new(false),
@@ -277,19 +280,32 @@ fn next_batch(inner: &Inner) -> Option<Vec<Entry>> {
             if st.closed && st.admitted == 0 {
                 return None;
             }
+            st.idle += 1;
             st = inner.wake.wait(st).unwrap_or_else(|p| p.into_inner());
+            st.idle -= 1;
             continue;
         };
         let deadline = oldest + inner.cfg.batch_wait;
         let now = Instant::now();
-        if st.closed || now >= deadline || queued_samples(&st.queue) >= inner.cfg.max_batch {
-            return Some(take_batch(&mut st.queue, inner.cfg.max_batch));
+        let queued = queued_samples(&st.queue);
+        if st.closed || now >= deadline || queued >= inner.cfg.max_batch {
+            // With other workers idle, take only a fair share: a request of several jobs
+            // (the noise uncertainty's) then runs on every idle core instead of in one
+            // worker's batch. Under load no worker is idle and batches fill as before.
+            let share = queued.div_ceil(st.idle + 1).min(inner.cfg.max_batch);
+            let batch = take_batch(&mut st.queue, share);
+            if !st.queue.is_empty() && st.idle > 0 {
+                inner.wake.notify_all();
+            }
+            return Some(batch);
         }
+        st.idle += 1;
         st = inner
             .wake
             .wait_timeout(st, deadline - now)
             .unwrap_or_else(|p| p.into_inner())
             .0;
+        st.idle -= 1;
     }
 }
 
@@ -793,5 +809,39 @@ mod tests {
             "two 150 ms forwards took {elapsed:?}: not side by side"
         );
         assert_eq!(*p.pools.lock().unwrap(), vec![3, 3]);
+    }
+
+    /// A request's jobs queued at once go to the idle workers, one each, even though one
+    /// batch could hold them all: otherwise the first worker to wake runs both and the other
+    /// core waits (the noise uncertainty's copies took twice as long).
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn one_request_s_jobs_are_shared_among_idle_workers() {
+        let p = slow(150);
+        let engine = Engine::start(
+            p.clone(),
+            EngineConfig {
+                workers: 2,
+                threads: 1,
+                max_batch: 16,
+                queue_depth: 10,
+                ..EngineConfig::default()
+            },
+        );
+        // Let both workers reach their wait.
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        let admitted = engine.admit().unwrap();
+        let t = Instant::now();
+        let (a, b) = tokio::join!(
+            admitted.submit(vec![input(1.0); 4]),
+            admitted.submit(vec![input(2.0); 4])
+        );
+        let elapsed = t.elapsed();
+        assert_eq!(a.unwrap().outputs.len(), 4);
+        assert_eq!(b.unwrap().outputs.len(), 4);
+        assert_eq!(*p.batches.lock().unwrap(), vec![4, 4]);
+        assert!(
+            elapsed < Duration::from_millis(290),
+            "{elapsed:?}: not side by side"
+        );
     }
 }

@@ -9,8 +9,10 @@ use crate::grid::Class;
 use crate::labels::LabelRule;
 use crate::model::config::OutputKind;
 use crate::model::{imaging, Mae, ModelError};
-use crate::nearest::{self, nearest_known};
+use crate::nearest::nearest_known;
 use candle_core::Tensor;
+
+mod output;
 
 /// One map to complete.
 #[derive(Debug, Clone)]
@@ -173,31 +175,35 @@ impl MapPredictor for MaePredictor {
         let x = Tensor::from_vec(data, (batch.len(), 3, size, size), dev)?;
         let sets: Vec<Vec<usize>> = batch.iter().map(|b| b.visible.clone()).collect();
         let logits = self.model.forward(&x, &sets)?;
+        let logits = logits.flatten_all()?.to_vec1::<f32>()?;
         let cfg = self.model.config();
-        let img = imaging::unpatchify(&logits, cfg.patch_size, cfg.grid(), 3)?;
-        let img = match cfg.output {
-            OutputKind::ClassLogits if cfg.nearest_prior != 0.0 => {
-                let mut prior = vec![0f32; batch.len() * 3 * hw];
-                // The noise uncertainty's samples of one map share its known mask and sit
-                // side by side in a batch: their distance transform is made once. Each
-                // sample's own (noisy) colours still decide the class it spreads.
-                let mut table = Vec::new();
-                for (k, (item, out)) in batch.iter().zip(prior.chunks_mut(3 * hw)).enumerate() {
-                    if k == 0 || batch[k - 1].known != item.known {
-                        table = nearest_known(&item.known, size);
-                    }
-                    nearest::write_prior(out, &table, cfg.nearest_prior, |j| {
-                        label_at(item, size, j).slot()
+        let per = cfg.num_patches() * cfg.patch_dim();
+        let mut out = Vec::with_capacity(batch.len());
+        // The noise uncertainty's samples of one map share its known mask and sit side by
+        // side in a batch: their distance transform is made once. Each sample's own (noisy)
+        // colours still decide the class it spreads.
+        let mut table = Vec::new();
+        for (k, (item, z)) in batch.iter().zip(logits.chunks(per)).enumerate() {
+            let mut img = vec![0f32; 3 * hw];
+            match cfg.output {
+                OutputKind::RgbRegression => output::colours(cfg, z, &mut img),
+                OutputKind::ClassLogits => {
+                    let prior = (cfg.nearest_prior != 0.0).then(|| {
+                        if k == 0 || batch[k - 1].known != item.known {
+                            table = nearest_known(&item.known, size);
+                        }
+                        (
+                            &table[..],
+                            cfg.nearest_prior,
+                            output::slots(item, &table, size),
+                        )
                     });
+                    output::probabilities(cfg, z, prior, &mut img)
                 }
-                let prior = Tensor::from_vec(prior, img.dims(), dev)?;
-                candle_nn::ops::softmax(&(img + prior)?, 1)?
             }
-            OutputKind::ClassLogits => candle_nn::ops::softmax(&img, 1)?,
-            OutputKind::RgbRegression => imaging::denormalise_unit(&img)?,
-        };
-        let flat = img.flatten_all()?.to_vec1::<f32>()?;
-        Ok(flat.chunks(3 * hw).map(|c| c.to_vec()).collect())
+            out.push(img);
+        }
+        Ok(out)
     }
 }
 
@@ -282,6 +288,99 @@ fn fill_with(item: &PredictInput, size: usize, class_of: impl Fn(usize) -> Class
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The one-pass output against candle's ops on the same logits (unpatchify, the prior's
+    /// add, a softmax over the channels; denormalising for RGB), for a batch of noisy copies
+    /// sharing a mask and a map of its own, with and without a prior.
+    #[test]
+    fn the_one_pass_output_matches_candle_ops() {
+        use crate::model::{weights, MaeConfig};
+        use rand::SeedableRng;
+        for (output, prior) in [
+            (OutputKind::ClassLogits, 2.0),
+            (OutputKind::ClassLogits, 0.0),
+            (OutputKind::RgbRegression, 0.0),
+        ] {
+            let mut cfg = MaeConfig::tiny_test();
+            cfg.output = output;
+            cfg.nearest_prior = prior;
+            let dir = tempfile::tempdir().unwrap();
+            weights::write_random_checkpoint(dir.path(), &cfg, 5).unwrap();
+            let mae = Mae::load_dir(dir.path(), &candle_core::Device::Cpu).unwrap();
+            let p = MaePredictor::new(mae.clone(), "t");
+            let (s, hw) = (cfg.image_size, cfg.image_size * cfg.image_size);
+            let base = PredictInput {
+                pixels: (0..3 * hw)
+                    .map(|i| ((i * 7919) % 3 == 0) as u8 as f32)
+                    .collect(),
+                visible: vec![0, 5, 10, 15],
+                known: (0..hw)
+                    .map(|i| (i % s) < s / 2 && (i / s) < s / 2)
+                    .collect(),
+            };
+            let normal = rand_distr::Normal::new(0.0, 0.05).unwrap();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+            let other = PredictInput {
+                visible: vec![3, 12],
+                known: (0..hw).map(|i| i % s >= s - 8).collect(),
+                ..base.clone()
+            };
+            let batch = vec![
+                base.with_noise(&normal, &mut rng),
+                base.with_noise(&normal, &mut rng),
+                other,
+            ];
+            let got = p.predict(&batch).unwrap();
+            // The reference: the same forward, then candle's ops as the predictor used to.
+            let data: Vec<f32> = batch
+                .iter()
+                .flat_map(|item| {
+                    (0..3 * hw).map(move |k| {
+                        let c = k / hw;
+                        let v = if item.known[k % hw] {
+                            item.pixels[k]
+                        } else {
+                            imaging::UNKNOWN_FILL[c]
+                        };
+                        (v - imaging::IMAGENET_MEAN[c]) / imaging::IMAGENET_STD[c]
+                    })
+                })
+                .collect();
+            let x = Tensor::from_vec(data, (3, 3, s, s), mae.device()).unwrap();
+            let sets: Vec<Vec<usize>> = batch.iter().map(|b| b.visible.clone()).collect();
+            let img = imaging::unpatchify(
+                &mae.forward(&x, &sets).unwrap(),
+                cfg.patch_size,
+                cfg.grid(),
+                3,
+            )
+            .unwrap();
+            let want = match output {
+                OutputKind::ClassLogits => {
+                    let mut pr = vec![0f32; 3 * 3 * hw];
+                    if prior != 0.0 {
+                        for (item, out) in batch.iter().zip(pr.chunks_mut(3 * hw)) {
+                            let table = nearest_known(&item.known, s);
+                            crate::nearest::write_prior(out, &table, prior, |j| {
+                                label_at(item, s, j).slot()
+                            });
+                        }
+                    }
+                    let pr = Tensor::from_vec(pr, img.dims(), mae.device()).unwrap();
+                    candle_nn::ops::softmax(&(img + pr).unwrap(), 1).unwrap()
+                }
+                OutputKind::RgbRegression => imaging::denormalise_unit(&img).unwrap(),
+            };
+            let want = want.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let got: Vec<f32> = got.concat();
+            let worst = got
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0f32, f32::max);
+            assert!(worst < 1e-6, "{output:?} prior {prior}: off by {worst}");
+        }
+    }
 
     #[test]
     fn class_logit_models_answer_probabilities_and_keep_their_fitted_rule() {
