@@ -192,11 +192,11 @@ impl MapPredictor for MaePredictor {
                         if k == 0 || batch[k - 1].known != item.known {
                             table = nearest_known(&item.known, size);
                         }
-                        (
-                            &table[..],
-                            cfg.nearest_prior,
-                            output::slots(item, &table, size),
-                        )
+                        output::Prior {
+                            table: &table[..],
+                            weight: cfg.nearest_prior,
+                            slots: output::slots(item, &table, size),
+                        }
                     });
                     output::probabilities(cfg, z, prior, &mut img)
                 }

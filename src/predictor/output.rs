@@ -61,14 +61,17 @@ pub(super) fn slots(item: &PredictInput, table: &[Option<usize>], size: usize) -
     out
 }
 
+/// The nearest-known prior of one map: each pixel's nearest known pixel, the weight, and the
+/// class slot of each known pixel ([`slots`]).
+pub(super) struct Prior<'a> {
+    pub table: &'a [Option<usize>],
+    pub weight: f32,
+    pub slots: Vec<u8>,
+}
+
 /// Class-logit models: per pixel, the softmax over the three slots of the logits plus, with a
-/// prior `(table, weight, slots)`, `weight` on the slot of the nearest known pixel's class.
-pub(super) fn probabilities(
-    cfg: &MaeConfig,
-    z: &[f32],
-    prior: Option<(&[Option<usize>], f32, Vec<u8>)>,
-    out: &mut [f32],
-) {
+/// prior, its weight on the slot of the nearest known pixel's class.
+pub(super) fn probabilities(cfg: &MaeConfig, z: &[f32], prior: Option<Prior>, out: &mut [f32]) {
     let (p, g, s) = (cfg.patch_size, cfg.grid(), cfg.image_size);
     let hw = s * s;
     let mut bias = vec![[0f32; 3]; p];
@@ -78,11 +81,11 @@ pub(super) fn probabilities(
         for r in 0..p {
             let row = (j / g * p + r) * s + j % g * p;
             let zr = &z[(j * p + r) * p * 3..(j * p + r + 1) * p * 3];
-            if let Some((table, w, slots)) = &prior {
-                for (b, t) in bias.iter_mut().zip(&table[row..row + p]) {
+            if let Some(pr) = &prior {
+                for (b, t) in bias.iter_mut().zip(&pr.table[row..row + p]) {
                     *b = [0.0; 3];
                     if let Some(k) = *t {
-                        b[(slots[k] as usize).min(2)] = *w;
+                        b[(pr.slots[k] as usize).min(2)] = pr.weight;
                     }
                 }
             }
@@ -146,8 +149,8 @@ mod tests {
         }
         for chunk in combos.chunks(hw) {
             for (i, rgb) in chunk.iter().enumerate() {
-                for c in 0..3 {
-                    item.pixels[c * hw + i] = rgb[c];
+                for (c, &v) in rgb.iter().enumerate() {
+                    item.pixels[c * hw + i] = v;
                 }
             }
             let table: Vec<Option<usize>> = (0..hw).map(Some).collect();
