@@ -178,7 +178,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     row(
         "nearest prior (class models)",
         time(runs, || {
-            mapmae::nearest::prior_logits(tile_known, side, 2.0, |j| j % 3)
+            mapmae::nearest::prior_logits(tile_known, side, |_| 2.0, |j| j % 3)
         }),
     );
 

@@ -98,20 +98,28 @@ pub fn nearest_known(known: &[bool], size: usize) -> Vec<Option<usize>> {
     out
 }
 
-/// The logit offsets of the nearest-known prior, (3, size, size) channel-major: `weight` in the
-/// slot of the nearest known pixel's class, 0 elsewhere. `slot_of(j)` is the class slot
+/// Euclidean distance (px) between pixels `i` and `j` of a `size`-wide map.
+pub fn distance(i: usize, j: usize, size: usize) -> f32 {
+    let (dx, dy) = (
+        (i % size) as f32 - (j % size) as f32,
+        (i / size) as f32 - (j / size) as f32,
+    );
+    (dx * dx + dy * dy).sqrt()
+}
+
+/// The logit offsets of the nearest-known prior, (3, size, size) channel-major:
+/// `weight(distance)` in the slot of the nearest known pixel's class, 0 elsewhere, where
+/// `distance` is how far (px) that known pixel is. `slot_of(j)` is the class slot
 /// ([`crate::grid::Class::slot`]) of known pixel j. With nothing known the prior is flat (all
 /// zeros), so the model alone decides.
 pub fn prior_logits(
     known: &[bool],
     size: usize,
-    weight: f32,
+    weight: impl Fn(f32) -> f32,
     slot_of: impl Fn(usize) -> usize,
 ) -> Vec<f32> {
     let mut out = vec![0f32; 3 * size * size];
-    if weight != 0.0 {
-        write_prior(&mut out, &nearest_known(known, size), weight, slot_of);
-    }
+    write_prior(&mut out, &nearest_known(known, size), size, weight, slot_of);
     out
 }
 
@@ -120,13 +128,14 @@ pub fn prior_logits(
 pub fn write_prior(
     out: &mut [f32],
     nearest: &[Option<usize>],
-    weight: f32,
+    size: usize,
+    weight: impl Fn(f32) -> f32,
     slot_of: impl Fn(usize) -> usize,
 ) {
     let hw = nearest.len();
     for (i, near) in nearest.iter().enumerate() {
         if let Some(j) = *near {
-            out[slot_of(j).min(2) * hw + i] = weight;
+            out[slot_of(j).min(2) * hw + i] = weight(distance(i, j, size));
         }
     }
 }
@@ -179,7 +188,7 @@ mod tests {
             .map(|i| i.is_multiple_of(size) || i % size == 5)
             .collect();
         let slot_of = |j: usize| if j.is_multiple_of(size) { 0 } else { 2 };
-        let p = prior_logits(&known, size, 2.5, slot_of);
+        let p = prior_logits(&known, size, |_| 2.5, slot_of);
         let hw = size * size;
         for i in 0..hw {
             let x = i % size;
@@ -189,11 +198,17 @@ mod tests {
                 assert_eq!(p[s * hw + i], v, "pixel {i} slot {s}");
             }
         }
-        assert!(prior_logits(&known, size, 0.0, slot_of)
+        assert!(prior_logits(&known, size, |_| 0.0, slot_of)
             .iter()
             .all(|&v| v == 0.0));
+        // A weight by distance: column 1 is 1 px from column 0, column 2 is 2 px away.
+        let by_distance = prior_logits(&known, size, |d| d, slot_of);
+        assert_eq!(
+            (by_distance[1], by_distance[2], by_distance[0]),
+            (1.0, 2.0, 0.0)
+        );
         let none = vec![false; hw];
-        assert!(prior_logits(&none, size, 2.5, slot_of)
+        assert!(prior_logits(&none, size, |_| 2.5, slot_of)
             .iter()
             .all(|&v| v == 0.0));
         assert_eq!(

@@ -165,6 +165,9 @@ pub fn fold(
     tensors.insert(wn.into(), (w * inv)?);
     tensors.insert(bn.into(), b);
     cfg.nearest_prior = (cfg.nearest_prior as f64 * inv) as f32;
+    for w in cfg.prior_weights.iter_mut() {
+        *w = (*w as f64 * inv) as f32;
+    }
     Ok(())
 }
 

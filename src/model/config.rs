@@ -67,10 +67,61 @@ pub struct MaeConfig {
         skip_serializing_if = "is_zero"
     )]
     pub nearest_prior: f32,
+    /// Distance bands of the prior (upper edges in pixels, ascending; the last band is open)
+    /// with one weight each in [`MaeConfig::prior_weights`], which then replace
+    /// `nearest_prior`. Why: the nearest known pixel's class is nearly certain next to the
+    /// known region and a weak guess far from it, so one weight either drowns the decoder
+    /// near the edge or does not help it far away; trained per band, the weights let the
+    /// decoder take over where the fill stops being right.
+    #[serde(
+        default,
+        rename = "mapmae_prior_edges",
+        skip_serializing_if = "Vec::is_empty"
+    )]
+    pub prior_edges: Vec<f32>,
+    #[serde(
+        default,
+        rename = "mapmae_prior_weights",
+        skip_serializing_if = "Vec::is_empty"
+    )]
+    pub prior_weights: Vec<f32>,
 }
 
 fn is_zero(v: &f32) -> bool {
     *v == 0.0
+}
+
+impl MaeConfig {
+    /// Whether the model adds a nearest-known prior.
+    pub fn has_prior(&self) -> bool {
+        self.nearest_prior != 0.0 || !self.prior_weights.is_empty()
+    }
+
+    /// The prior's bands: upper edges (px) and one weight per band (a single open band of
+    /// `nearest_prior` without bands).
+    pub fn prior_table(&self) -> (&[f32], Vec<f32>) {
+        if self.prior_weights.is_empty() {
+            (&[], vec![self.nearest_prior])
+        } else {
+            (&self.prior_edges, self.prior_weights.clone())
+        }
+    }
+
+    /// The band of a pixel `distance` px from the nearest known one.
+    pub fn prior_band(&self, distance: f32) -> usize {
+        self.prior_edges
+            .iter()
+            .take_while(|&&e| distance >= e)
+            .count()
+    }
+
+    /// The prior's weight `distance` px from the nearest known pixel.
+    pub fn prior_weight(&self, distance: f32) -> f32 {
+        match self.prior_weights.get(self.prior_band(distance)) {
+            Some(&w) => w,
+            None => self.nearest_prior,
+        }
+    }
 }
 
 /// What the three channel slots of each output pixel mean.
@@ -127,6 +178,8 @@ impl MaeConfig {
             mask_ratio: 0.75,
             output: OutputKind::RgbRegression,
             nearest_prior: 0.0,
+            prior_edges: Vec::new(),
+            prior_weights: Vec::new(),
         }
     }
 
@@ -272,11 +325,30 @@ impl MaeConfig {
         if !(self.nearest_prior.is_finite() && self.nearest_prior >= 0.0) {
             return Err("mapmae_nearest_prior must be a finite number >= 0".into());
         }
-        if self.nearest_prior != 0.0 && !self.output.is_class_logits() {
+        if self.has_prior() && !self.output.is_class_logits() {
             return Err(
                 "mapmae_nearest_prior is a logit offset: it needs mapmae_output `class_logits`"
                     .into(),
             );
+        }
+        let edges_ok = self.prior_edges.iter().all(|e| e.is_finite() && *e > 0.0)
+            && self.prior_edges.windows(2).all(|w| w[0] < w[1]);
+        if !edges_ok {
+            return Err("mapmae_prior_edges must be positive and ascending".into());
+        }
+        let bands = self.prior_edges.len() + 1;
+        if !self.prior_weights.is_empty() && self.prior_weights.len() != bands {
+            return Err(format!(
+                "mapmae_prior_weights needs one weight per band: {bands} for {} edges, not {}",
+                self.prior_edges.len(),
+                self.prior_weights.len()
+            ));
+        }
+        if self.prior_weights.is_empty() && !self.prior_edges.is_empty() {
+            return Err("mapmae_prior_edges without mapmae_prior_weights".into());
+        }
+        if self.prior_weights.iter().any(|w| !w.is_finite()) {
+            return Err("mapmae_prior_weights must be finite".into());
         }
         Ok(())
     }
@@ -385,5 +457,34 @@ mod tests {
         assert!(rgb.validate().unwrap_err().contains("class_logits"));
         c.num_channels = 1;
         assert!(c.validate().unwrap_err().contains("class_logits"));
+    }
+
+    #[test]
+    fn prior_bands_are_read_checked_and_looked_up() {
+        let mut c = MaeConfig::compact_map();
+        c.output = OutputKind::ClassLogits;
+        c.nearest_prior = 2.0;
+        assert_eq!((c.prior_weight(0.0), c.prior_weight(1e6)), (2.0, 2.0));
+        c.prior_edges = vec![2.0, 8.0];
+        c.prior_weights = vec![3.0, 1.5, 0.5];
+        assert!(c.validate().is_ok());
+        let w: Vec<f32> = [0.0, 1.9, 2.0, 7.9, 8.0, 100.0]
+            .map(|d| c.prior_weight(d))
+            .to_vec();
+        assert_eq!(w, vec![3.0, 3.0, 1.5, 1.5, 0.5, 0.5]);
+        let text = serde_json::to_string(&c).unwrap();
+        assert!(text.contains(r#""mapmae_prior_edges":[2.0,8.0]"#), "{text}");
+        let back: MaeConfig = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, c);
+        let mut bad = c.clone();
+        bad.prior_weights.pop();
+        assert!(bad.validate().unwrap_err().contains("one weight per band"));
+        let mut bad = c.clone();
+        bad.prior_edges = vec![8.0, 2.0];
+        assert!(bad.validate().unwrap_err().contains("ascending"));
+        let mut bad = c.clone();
+        bad.output = OutputKind::RgbRegression;
+        bad.nearest_prior = 0.0;
+        assert!(bad.validate().is_err(), "bands on an RGB model");
     }
 }

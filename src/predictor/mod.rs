@@ -182,19 +182,20 @@ impl MapPredictor for MaePredictor {
         // The noise uncertainty's samples of one map share its known mask and sit side by
         // side in a batch: their distance transform is made once. Each sample's own (noisy)
         // colours still decide the class it spreads.
-        let mut table = Vec::new();
+        let (mut table, mut weights) = (Vec::new(), Vec::new());
         for (k, (item, z)) in batch.iter().zip(logits.chunks(per)).enumerate() {
             let mut img = vec![0f32; 3 * hw];
             match cfg.output {
                 OutputKind::RgbRegression => output::colours(cfg, z, &mut img),
                 OutputKind::ClassLogits => {
-                    let prior = (cfg.nearest_prior != 0.0).then(|| {
+                    let prior = cfg.has_prior().then(|| {
                         if k == 0 || batch[k - 1].known != item.known {
                             table = nearest_known(&item.known, size);
+                            weights = output::weights(cfg, &table);
                         }
                         output::Prior {
                             table: &table[..],
-                            weight: cfg.nearest_prior,
+                            weights: &weights[..],
                             slots: output::slots(item, &table, size),
                         }
                     });
@@ -296,14 +297,19 @@ mod tests {
     fn the_one_pass_output_matches_candle_ops() {
         use crate::model::{weights, MaeConfig};
         use rand::SeedableRng;
-        for (output, prior) in [
-            (OutputKind::ClassLogits, 2.0),
-            (OutputKind::ClassLogits, 0.0),
-            (OutputKind::RgbRegression, 0.0),
+        for (output, prior, bands) in [
+            (OutputKind::ClassLogits, 2.0, false),
+            (OutputKind::ClassLogits, 2.0, true),
+            (OutputKind::ClassLogits, 0.0, false),
+            (OutputKind::RgbRegression, 0.0, false),
         ] {
             let mut cfg = MaeConfig::tiny_test();
             cfg.output = output;
             cfg.nearest_prior = prior;
+            if bands {
+                cfg.prior_edges = vec![2.0, 5.0];
+                cfg.prior_weights = vec![3.0, 1.0, 0.2];
+            }
             let dir = tempfile::tempdir().unwrap();
             weights::write_random_checkpoint(dir.path(), &cfg, 5).unwrap();
             let mae = Mae::load_dir(dir.path(), &candle_core::Device::Cpu).unwrap();
@@ -361,7 +367,8 @@ mod tests {
                     if prior != 0.0 {
                         for (item, out) in batch.iter().zip(pr.chunks_mut(3 * hw)) {
                             let table = nearest_known(&item.known, s);
-                            crate::nearest::write_prior(out, &table, prior, |j| {
+                            let w = |d| cfg.prior_weight(d);
+                            crate::nearest::write_prior(out, &table, s, w, |j| {
                                 label_at(item, s, j).slot()
                             });
                         }
@@ -378,7 +385,10 @@ mod tests {
                 .zip(&want)
                 .map(|(a, b)| (a - b).abs())
                 .fold(0f32, f32::max);
-            assert!(worst < 1e-6, "{output:?} prior {prior}: off by {worst}");
+            assert!(
+                worst < 1e-6,
+                "{output:?} prior {prior} bands {bands}: off by {worst}"
+            );
         }
     }
 

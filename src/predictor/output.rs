@@ -61,12 +61,22 @@ pub(super) fn slots(item: &PredictInput, table: &[Option<usize>], size: usize) -
     out
 }
 
-/// The nearest-known prior of one map: each pixel's nearest known pixel, the weight, and the
-/// class slot of each known pixel ([`slots`]).
+/// The nearest-known prior of one map: each pixel's nearest known pixel and the prior's
+/// weight there ([`weights`]), and the class slot of each known pixel ([`slots`]).
 pub(super) struct Prior<'a> {
     pub table: &'a [Option<usize>],
-    pub weight: f32,
+    pub weights: &'a [f32],
     pub slots: Vec<u8>,
+}
+
+/// The prior's weight at each pixel, by its distance to the nearest known pixel.
+pub(super) fn weights(cfg: &MaeConfig, table: &[Option<usize>]) -> Vec<f32> {
+    let s = cfg.image_size;
+    table
+        .iter()
+        .enumerate()
+        .map(|(i, n)| n.map_or(0.0, |j| cfg.prior_weight(crate::nearest::distance(i, j, s))))
+        .collect()
 }
 
 /// Class-logit models: per pixel, the softmax over the three slots of the logits plus, with a
@@ -82,10 +92,11 @@ pub(super) fn probabilities(cfg: &MaeConfig, z: &[f32], prior: Option<Prior>, ou
             let row = (j / g * p + r) * s + j % g * p;
             let zr = &z[(j * p + r) * p * 3..(j * p + r + 1) * p * 3];
             if let Some(pr) = &prior {
-                for (b, t) in bias.iter_mut().zip(&pr.table[row..row + p]) {
+                let cells = pr.table[row..row + p].iter().zip(&pr.weights[row..row + p]);
+                for (b, (t, &w)) in bias.iter_mut().zip(cells) {
                     *b = [0.0; 3];
                     if let Some(k) = *t {
-                        b[(pr.slots[k] as usize).min(2)] = pr.weight;
+                        b[(pr.slots[k] as usize).min(2)] = w;
                     }
                 }
             }

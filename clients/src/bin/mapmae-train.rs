@@ -103,6 +103,13 @@ struct Args {
     /// nearest-known fill is wrong instead of a whole map. Default: the preset's or --init's.
     #[arg(long)]
     nearest_prior: Option<f32>,
+    /// Distance bands of the prior (upper edges in px, comma-separated; the last band is
+    /// open), each with its own weight, starting at --nearest-prior (written to config.json).
+    #[arg(long, value_delimiter = ',')]
+    prior_bands: Vec<f32>,
+    /// Train the prior's weights (one per band) with the network.
+    #[arg(long)]
+    learn_prior: bool,
     /// Cross-entropy weights of occupied, free, outside (class-logit models).
     #[arg(long, value_delimiter = ',', default_value = "1,1,1")]
     class_weights: Vec<f32>,
@@ -323,6 +330,10 @@ fn config(args: &Args) -> Result<TrainConfig> {
     if let Some(w) = args.nearest_prior {
         model.nearest_prior = w;
     }
+    if !args.prior_bands.is_empty() {
+        model.prior_edges = args.prior_bands.clone();
+        model.prior_weights = vec![model.nearest_prior; args.prior_bands.len() + 1];
+    }
     let mut cfg = TrainConfig::new(model, args.steps, args.seed);
     match args.class_weights.as_slice() {
         [o, f, u] => cfg.class_weights = [*o, *f, *u],
@@ -341,6 +352,7 @@ fn config(args: &Args) -> Result<TrainConfig> {
         cfg.schedule.warmup_steps = (c / 20).max(1).min(args.steps);
     }
     cfg.adamw.weight_decay = args.weight_decay;
+    cfg.learn_prior = args.learn_prior;
     cfg.occupied_weight = args.occupied_weight;
     match args.mask_weights.as_slice() {
         [r, f, p] => {

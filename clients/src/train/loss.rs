@@ -112,16 +112,41 @@ pub fn class_loss(
     Ok((nll * pixel_w)?.sum_all()?.broadcast_div(&den)?)
 }
 
-/// The nearest-known prior of a batch ([`MaeConfig::nearest_prior`]) in the logits' patch
-/// layout (B, L, p*p*3), or None when the model has none. The known pixels are those of the
-/// visible patches and a pixel's class is the slot where its normalised colour is positive, so
-/// the trainer adds exactly what the predictor adds at inference.
+/// The nearest-known prior of a batch ([`MaeConfig::prior_table`]) in the logits' patch layout
+/// (B, L, p*p*3), or None when the model has none: [`prior_bands`] times the config's weights.
 pub fn nearest_prior(
     cfg: &MaeConfig,
     pixel_values: &Tensor,
     visible: &[Vec<usize>],
 ) -> Result<Option<Tensor>> {
-    if cfg.nearest_prior == 0.0 {
+    let Some(bands) = prior_bands(cfg, pixel_values, visible)? else {
+        return Ok(None);
+    };
+    let w = cfg.prior_table().1;
+    let w = Tensor::from_vec(w.clone(), (w.len(), 1), pixel_values.device())?;
+    Ok(Some(weigh_bands(&bands, &w)?))
+}
+
+/// `bands` (B, L, pd, K) times per-band weights (K, 1): the prior they make.
+pub fn weigh_bands(bands: &Tensor, weights: &Tensor) -> Result<Tensor> {
+    let (b, l, pd, k) = bands.dims4()?;
+    Ok(bands
+        .reshape((b * l * pd, k))?
+        .matmul(weights)?
+        .reshape((b, l, pd))?)
+}
+
+/// Per distance band of the prior, its pattern (B, L, p*p*3, K): 1 in the slot of the nearest
+/// known pixel's class, for the pixels whose nearest known pixel lies in that band; None
+/// without a prior. The known pixels are those of the visible patches and a pixel's class is
+/// the slot where its normalised colour is positive, so the trainer adds exactly what the
+/// predictor adds at inference.
+pub fn prior_bands(
+    cfg: &MaeConfig,
+    pixel_values: &Tensor,
+    visible: &[Vec<usize>],
+) -> Result<Option<Tensor>> {
+    if !cfg.has_prior() {
         return Ok(None);
     }
     let (b, _, h, w) = pixel_values.dims4()?;
@@ -132,23 +157,33 @@ pub fn nearest_prior(
             pixel_values.dims()
         )));
     }
-    let (p, hw) = (cfg.patch_size, h * w);
+    let (p, hw, k) = (cfg.patch_size, h * w, cfg.prior_table().1.len());
     let grid = PatchGrid {
         cols: cfg.grid(),
         rows: cfg.grid(),
         patch: p,
     };
     let values = pixel_values.flatten_all()?.to_vec1::<f32>()?;
-    let mut out = Vec::with_capacity(b * 3 * hw);
+    let mut per_band = vec![Vec::with_capacity(b * 3 * hw); k];
     for (px, set) in values.chunks(3 * hw).zip(visible) {
         let known = patch_region(&grid, set.iter().copied())
             .map_err(|e| TrainError::Invalid(e.to_string()))?;
-        out.extend(nearest::prior_logits(&known, h, cfg.nearest_prior, |j| {
-            (0..3).find(|&s| px[s * hw + j] > 0.0).unwrap_or(1)
-        }));
+        let table = nearest::nearest_known(&known, h);
+        for (band, out) in per_band.iter_mut().enumerate() {
+            let mut plane = vec![0f32; 3 * hw];
+            let one_band = |d: f32| (cfg.prior_band(d) == band) as u8 as f32;
+            nearest::write_prior(&mut plane, &table, h, one_band, |j| {
+                (0..3).find(|&s| px[s * hw + j] > 0.0).unwrap_or(1)
+            });
+            out.extend(plane);
+        }
     }
-    let prior = Tensor::from_vec(out, (b, 3, h, w), pixel_values.device())?;
-    Ok(Some(patchify(&prior, p)?))
+    let dev = pixel_values.device();
+    let planes = per_band
+        .into_iter()
+        .map(|v| patchify(&Tensor::from_vec(v, (b, 3, h, w), dev)?, p).map_err(TrainError::from))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Some(Tensor::stack(&planes, 3)?))
 }
 
 /// What the run's objective weighs, from its training config.
@@ -170,8 +205,28 @@ pub fn objective(
     logits: &Tensor,
     visible: &[Vec<usize>],
 ) -> Result<Tensor> {
+    objective_with_prior(cfg, obj, x, logits, visible, None)
+}
+
+/// [`objective`] with the prior's band weights given as a tensor (K, 1) instead of read from
+/// the config, so autograd differentiates them too (the reference for a trained prior).
+pub fn objective_with_prior(
+    cfg: &MaeConfig,
+    obj: &Objective,
+    x: &Tensor,
+    logits: &Tensor,
+    visible: &[Vec<usize>],
+    prior_weights: Option<&Tensor>,
+) -> Result<Tensor> {
     if cfg.output.is_class_logits() {
-        let logits = match nearest_prior(cfg, x, visible)? {
+        let prior = match prior_weights {
+            Some(w) => match prior_bands(cfg, x, visible)? {
+                Some(bands) => Some(weigh_bands(&bands, w)?),
+                None => None,
+            },
+            None => nearest_prior(cfg, x, visible)?,
+        };
+        let logits = match prior {
             Some(prior) => (logits + prior)?,
             None => logits.clone(),
         };

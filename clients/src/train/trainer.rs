@@ -52,6 +52,9 @@ pub struct TrainConfig {
     /// whose outputs are class logits; unused by RGB models.
     #[serde(default = "unit_class_weights")]
     pub class_weights: [f32; 3],
+    /// Train the prior's per-band weights (the model's `prior_weights`) with the network.
+    #[serde(default)]
+    pub learn_prior: bool,
 }
 
 fn unit_weight() -> f32 {
@@ -82,6 +85,7 @@ impl TrainConfig {
             masks: MaskMix::default(),
             occupied_weight: 1.0,
             class_weights: unit_class_weights(),
+            learn_prior: false,
         }
     }
 
@@ -203,8 +207,10 @@ impl Trainer {
                 (t, Some(dir.display().to_string()))
             }
         };
+        let now = cfg.clone();
         Self::assemble(
             cfg,
+            &now,
             &tensors,
             data,
             device,
@@ -283,10 +289,16 @@ impl Trainer {
         }
         state.config.validate()?;
         let tensors = params::load_tensors(&dir, &state.config.model, device)?;
+        // The checkpoint's export holds the prior weights as trained so far; the run's config
+        // keeps their starting values (resuming compares it with the command line's).
+        let saved = MaeConfig::from_file(&dir.join("config.json"))?;
+        let mut now = state.config.clone();
+        now.model.prior_weights = saved.prior_weights;
         let opt_path = dir.join(OPTIMIZER_FILE);
         let moments = candle_core::safetensors::load(&opt_path, device)?;
         let trainer = Self::assemble(
             state.config,
+            &now,
             &tensors,
             data,
             device,
@@ -299,9 +311,11 @@ impl Trainer {
         Ok(trainer)
     }
 
+    /// `now` is `cfg` with the model's prior weights as they are at this step.
     #[allow(clippy::too_many_arguments)]
     fn assemble(
         cfg: TrainConfig,
+        now: &TrainConfig,
         tensors: &std::collections::HashMap<String, Tensor>,
         data: TrainData,
         device: &Device,
@@ -323,7 +337,7 @@ impl Trainer {
                 )))
             }
         })?;
-        let mut engine = Engine::new(backend, &cfg, tensors, device)?;
+        let mut engine = Engine::new(backend, now, tensors, device)?;
         if let Some((m, steps, path)) = moments {
             engine.load_moments(m, steps, path)?;
         }
@@ -423,9 +437,18 @@ impl Trainer {
         })
     }
 
+    /// The model's config as it now is: the run's, with the trained prior weights.
+    pub fn model_config(&self) -> MaeConfig {
+        let mut m = self.cfg.model.clone();
+        if let Some(w) = self.engine.prior_weights() {
+            m.prior_weights = w;
+        }
+        m
+    }
+
     /// `config.json` + `model.safetensors` in the hub layout (what the server loads).
     pub fn export(&self, dir: &Path) -> Result<()> {
-        weights::save_checkpoint(dir, &self.cfg.model, &self.engine.tensors()?)?;
+        weights::save_checkpoint(dir, &self.model_config(), &self.engine.tensors()?)?;
         Ok(())
     }
 

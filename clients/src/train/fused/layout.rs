@@ -78,7 +78,13 @@ pub struct Layout {
     pub decoder: Vec<BlockAt>,
     pub decoder_norm: Norm,
     pub pred: Lin,
+    /// The prior's per-band weights when they are trained: offset and band count.
+    pub prior: Option<(usize, usize)>,
 }
+
+/// The trained prior weights' name in checkpoints (not a Hugging Face tensor: the export
+/// writes them into `config.json` as `mapmae_prior_weights`).
+pub const PRIOR_WEIGHTS: &str = "mapmae.prior_weights";
 
 struct Builder {
     total: usize,
@@ -146,8 +152,14 @@ impl Builder {
 }
 
 impl Layout {
-    pub fn new(cfg: &MaeConfig) -> Result<Self> {
+    /// The layout of `cfg`'s tensors, plus the prior's band weights when `learn_prior`.
+    pub fn new(cfg: &MaeConfig, learn_prior: bool) -> Result<Self> {
         cfg.validate().map_err(TrainError::Invalid)?;
+        if learn_prior && !cfg.has_prior() {
+            return Err(TrainError::Invalid(
+                "a prior can only be trained on a model that has one (--nearest-prior)".into(),
+            ));
+        }
         let mut b = Builder {
             total: 0,
             named: Vec::new(),
@@ -179,7 +191,13 @@ impl Layout {
         let decoder_norm = b.norm("decoder.decoder_norm", dd);
         let pred = b.lin("decoder.decoder_pred", dd, cfg.patch_dim());
         let expected = b.shapes.len() - FIXED_TABLES.len();
-        if b.named.len() != expected {
+        let hub_tensors = b.named.len();
+        let prior = learn_prior.then(|| {
+            let bands = cfg.prior_table().1.len();
+            b.shapes.insert(PRIOR_WEIGHTS.into(), vec![bands]);
+            (b.put(PRIOR_WEIGHTS), bands)
+        });
+        if hub_tensors != expected {
             return Err(TrainError::Invalid(format!(
                 "fused layout holds {} tensors, the model has {expected} trained ones",
                 b.named.len()
@@ -198,13 +216,18 @@ impl Layout {
             decoder,
             decoder_norm,
             pred,
+            prior,
         })
     }
 
-    /// The buffer holding `tensors` (every trained tensor by its hub name, shapes checked).
+    /// The buffer holding `tensors` (every trained tensor by its hub name, shapes checked),
+    /// and the prior weights of the config when they are trained.
     pub fn pack(&self, tensors: &HashMap<String, Tensor>) -> Result<Vec<f32>> {
         let mut flat = vec![0f32; self.total];
-        for n in &self.named {
+        if let Some((at, k)) = self.prior {
+            flat[at..at + k].copy_from_slice(&self.cfg.prior_table().1);
+        }
+        for n in self.named.iter().filter(|n| n.name != PRIOR_WEIGHTS) {
             let t = tensors
                 .get(&n.name)
                 .ok_or_else(|| TrainError::MissingTensor {

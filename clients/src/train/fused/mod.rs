@@ -38,6 +38,8 @@ const CHUNK: usize = 1 << 15;
 pub struct Fused {
     layout: Layout,
     params: Vec<f32>,
+    /// The prior's band weights when they are not trained.
+    fixed_prior: Vec<f32>,
     enc_pos: Vec<f32>,
     dec_pos: Vec<f32>,
     m: Vec<f32>,
@@ -50,14 +52,20 @@ pub struct Fused {
 
 impl Fused {
     /// The model of `cfg` with `tensors` (every tensor of the hub layout, position tables too),
-    /// fresh optimiser moments, and the batch cut into `shards`.
-    pub fn new(cfg: &MaeConfig, tensors: &HashMap<String, Tensor>, shards: usize) -> Result<Self> {
+    /// fresh optimiser moments, and the batch cut into `shards`; the prior's band weights are
+    /// trained too when `learn_prior`.
+    pub fn new(
+        cfg: &MaeConfig,
+        tensors: &HashMap<String, Tensor>,
+        shards: usize,
+        learn_prior: bool,
+    ) -> Result<Self> {
         if shards == 0 {
             return Err(TrainError::Invalid(
                 "the fused step needs at least one shard".into(),
             ));
         }
-        let layout = Layout::new(cfg)?;
+        let layout = Layout::new(cfg, learn_prior)?;
         let params = layout.pack(tensors)?;
         let table = |name: &str| -> Result<Vec<f32>> {
             let t = tensors.get(name).ok_or_else(|| TrainError::MissingTensor {
@@ -75,6 +83,7 @@ impl Fused {
         }
         let total = layout.total;
         Ok(Fused {
+            fixed_prior: cfg.prior_table().1,
             layout,
             params,
             enc_pos,
@@ -131,9 +140,24 @@ impl Fused {
         Ok(())
     }
 
-    /// Every tensor of the hub layout, the fixed tables included.
+    /// Whether the prior's band weights are trained.
+    pub fn learns_prior(&self) -> bool {
+        self.layout.prior.is_some()
+    }
+
+    /// The prior's band weights as they now are (trained or fixed).
+    pub fn prior_weights(&self) -> Vec<f32> {
+        match self.layout.prior {
+            Some((at, k)) => self.params[at..at + k].to_vec(),
+            None => self.fixed_prior.clone(),
+        }
+    }
+
+    /// Every tensor of the hub layout, the fixed tables included (the trained prior weights
+    /// are not a hub tensor: see [`Fused::prior_weights`]).
     pub fn tensors(&self) -> Result<HashMap<String, Tensor>> {
         let mut out = self.layout.unpack(&self.params, "")?;
+        out.remove(layout::PRIOR_WEIGHTS);
         let cfg = &self.layout.cfg;
         let l1 = cfg.num_patches() + 1;
         for (name, data, dim) in [
@@ -167,6 +191,10 @@ impl Fused {
             params: &self.params,
             enc_pos: &self.enc_pos,
             dec_pos: &self.dec_pos,
+            prior: match self.layout.prior {
+                Some((at, k)) => &self.params[at..at + k],
+                None => &self.fixed_prior,
+            },
             simd: self.simd,
         };
         let sums: Vec<f64> = self

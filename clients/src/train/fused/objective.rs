@@ -21,8 +21,10 @@ use crate::scoring::patch_region;
 pub struct Targets {
     /// Class models: the slot of each pixel (0 occupied, 1 free, 2 outside).
     pub slots: Vec<u8>,
-    /// Class models with a prior: the logits it adds.
-    pub prior: Vec<f32>,
+    /// Class models with a prior: the slot of each pixel's nearest known pixel's class (255:
+    /// none known), and the prior's distance band there.
+    pub near_slot: Vec<u8>,
+    pub band: Vec<u8>,
     /// RGB models: target values and their weights.
     pub values: Vec<f32>,
     pub weights: Vec<f32>,
@@ -129,7 +131,7 @@ impl Objective {
         if cfg.output.is_class_logits() {
             out.slots.resize(l * pp, 0);
             let plane: Vec<u8> = (0..hw).map(|j| slot(px, hw, j) as u8).collect();
-            let near = if cfg.nearest_prior != 0.0 {
+            let near = if cfg.has_prior() {
                 let grid = PatchGrid {
                     cols: cfg.grid(),
                     rows: cfg.grid(),
@@ -137,7 +139,8 @@ impl Objective {
                 };
                 let known = patch_region(&grid, visible.iter().copied())
                     .map_err(|e| TrainError::Invalid(e.to_string()))?;
-                out.prior.resize(l * pd, 0.0);
+                out.near_slot.resize(l * pp, u8::MAX);
+                out.band.resize(l * pp, 0);
                 Some(nearest::nearest_known(&known, s))
             } else {
                 None
@@ -149,12 +152,15 @@ impl Objective {
                     let dst = j * pp + r * p;
                     out.slots[dst..dst + p].copy_from_slice(&plane[src..src + p]);
                     if let Some(near) = &near {
-                        let cells = &mut out.prior[dst * 3..(dst + p) * 3];
-                        cells.fill(0.0);
-                        for (c, n) in cells.chunks_exact_mut(3).zip(&near[src..src + p]) {
-                            if let Some(k) = *n {
-                                c[plane[k] as usize] = cfg.nearest_prior;
-                            }
+                        for x in 0..p {
+                            let (at, i) = (dst + x, src + x);
+                            (out.near_slot[at], out.band[at]) = match near[i] {
+                                Some(k) => {
+                                    let d = nearest::distance(i, k, s);
+                                    (plane[k], cfg.prior_band(d) as u8)
+                                }
+                                None => (u8::MAX, 0),
+                            };
                         }
                     }
                 }

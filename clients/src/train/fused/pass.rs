@@ -20,6 +20,8 @@ pub struct Weights<'a> {
     pub params: &'a [f32],
     pub enc_pos: &'a [f32],
     pub dec_pos: &'a [f32],
+    /// The prior's weight per distance band.
+    pub prior: &'a [f32],
     pub simd: Simd,
 }
 
@@ -39,6 +41,7 @@ pub struct Shard {
     logits: Vec<f32>,
     dlogits: Vec<f32>,
     dhead: Vec<f32>,
+    prior_row: Vec<f32>,
     dhn: Vec<f32>,
     dz: Vec<f32>,
     dy: Vec<f32>,
@@ -181,14 +184,34 @@ impl Shard {
             );
             loss += if cfg.output.is_class_logits() {
                 let pp = pd / 3;
-                let prior = if t.prior.is_empty() {
-                    &batch.zeros[..pd]
+                let (near, bands) = if t.near_slot.is_empty() {
+                    (&[][..], &[][..])
                 } else {
-                    &t.prior[j * pd..(j + 1) * pd]
+                    (
+                        &t.near_slot[j * pp..(j + 1) * pp],
+                        &t.band[j * pp..(j + 1) * pp],
+                    )
                 };
+                let prior = grown(&mut self.prior_row, pd);
+                prior.fill(0.0);
+                for ((cell, &n), &b) in prior.chunks_exact_mut(3).zip(near).zip(bands) {
+                    if n != u8::MAX {
+                        cell[n as usize] = wt.prior[b as usize];
+                    }
+                }
                 let slots = &t.slots[j * pp..(j + 1) * pp];
                 let w = &batch.objective.class_weights;
-                class_nll(simd, zr, prior, slots, w, scale, dzr) as f64
+                let l = class_nll(simd, zr, prior, slots, w, scale, dzr) as f64;
+                if let Some((at, _)) = lay.prior {
+                    // The prior adds its band's weight to the nearest class's logit, so that
+                    // weight's gradient is the sum of those logits' gradients.
+                    for ((g, &n), &b) in dzr.chunks_exact(3).zip(near).zip(bands) {
+                        if n != u8::MAX {
+                            grads[at + b as usize] += g[n as usize];
+                        }
+                    }
+                }
+                l
             } else {
                 let (v, w) = (
                     &t.values[j * pd..(j + 1) * pd],

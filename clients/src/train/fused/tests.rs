@@ -11,7 +11,7 @@ use mapmae::model::{Mae, MaeConfig, Mode, Simd};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::super::loss::{objective, Objective};
+use super::super::loss::{objective, objective_with_prior, Objective};
 use super::super::optim::{AdamW, AdamWConfig};
 use super::super::params::{init_tensors, optimised, varmap_from};
 use super::{Fused, Prepared};
@@ -54,13 +54,15 @@ fn batch(cfg: &MaeConfig, b: usize, seed: u64) -> (Vec<f32>, Vec<Vec<usize>>) {
     (pixels, visible)
 }
 
-/// The reference: candle's forward in training mode, the reference objective and autograd.
+/// The reference: candle's forward in training mode, the reference objective and autograd
+/// (the prior's band weights as a Var, their gradient under the trained weights' name).
 fn reference(
     cfg: &MaeConfig,
     tensors: &HashMap<String, Tensor>,
     obj: &Objective,
     pixels: &[f32],
     visible: &[Vec<usize>],
+    learn: bool,
 ) -> (f32, HashMap<String, Tensor>) {
     let dev = Device::Cpu;
     let varmap = varmap_from(cfg, tensors, &dev).unwrap();
@@ -74,9 +76,17 @@ fn reference(
     )
     .unwrap();
     let logits = model.forward(&x, visible).unwrap();
-    let loss = objective(cfg, obj, &x, &logits, visible).unwrap();
+    let w = cfg.prior_table().1;
+    let prior =
+        candle_core::Var::from_tensor(&Tensor::from_vec(w.clone(), (w.len(), 1), &dev).unwrap())
+            .unwrap();
+    let loss = if learn {
+        objective_with_prior(cfg, obj, &x, &logits, visible, Some(prior.as_tensor())).unwrap()
+    } else {
+        objective(cfg, obj, &x, &logits, visible).unwrap()
+    };
     let grads = loss.backward().unwrap();
-    let by_name = optimised(&varmap)
+    let mut by_name: HashMap<String, Tensor> = optimised(&varmap)
         .unwrap()
         .into_iter()
         .map(|(name, var, _)| {
@@ -87,6 +97,12 @@ fn reference(
             (name, g)
         })
         .collect();
+    if let Some(g) = grads.get(prior.as_tensor()) {
+        by_name.insert(
+            super::layout::PRIOR_WEIGHTS.into(),
+            g.flatten_all().unwrap(),
+        );
+    }
     (loss.to_scalar::<f32>().unwrap(), by_name)
 }
 
@@ -129,13 +145,15 @@ fn class_model(mut cfg: MaeConfig, prior: f32) -> MaeConfig {
     cfg
 }
 
-/// The worst relative gradient error over every tensor, after checking the loss.
+/// The worst relative gradient error over every tensor, after checking the loss; with
+/// `learn`, the prior's band weights are differentiated too (a Var in the reference).
 fn worst_gap(
     cfg: &MaeConfig,
     obj: &Objective,
     b: usize,
     shards: usize,
     simd: Simd,
+    learn: bool,
 ) -> (f64, String) {
     let tensors = init_tensors(cfg, 3).unwrap();
     // Move off the initialisation (zero biases, unit gains) so every path carries signal.
@@ -148,8 +166,10 @@ fn worst_gap(
         })
         .collect();
     let (pixels, visible) = batch(cfg, b, 11);
-    let (want_loss, want) = reference(cfg, &tensors, obj, &pixels, &visible);
-    let mut fused = Fused::new(cfg, &tensors, shards).unwrap().with_simd(simd);
+    let (want_loss, mut want) = reference(cfg, &tensors, obj, &pixels, &visible, learn);
+    let mut fused = Fused::new(cfg, &tensors, shards, learn)
+        .unwrap()
+        .with_simd(simd);
     let prepared = Prepared::new(cfg, obj, pixels, visible).unwrap();
     let loss = fused.loss_and_grads(&prepared).unwrap();
     assert!(
@@ -158,6 +178,9 @@ fn worst_gap(
         simd.name()
     );
     let got = fused.gradients().unwrap();
+    if !learn {
+        want.remove(super::layout::PRIOR_WEIGHTS);
+    }
     assert_eq!(got.len(), want.len());
     let mut worst = (0.0, String::new());
     for (name, g) in &want {
@@ -237,7 +260,7 @@ fn gradients_match_autograd_for_every_objective_and_level() {
                 continue;
             };
             for shards in [1, 3] {
-                let (gap, tensor) = worst_gap(&cfg, &obj, 5, shards, simd);
+                let (gap, tensor) = worst_gap(&cfg, &obj, 5, shards, simd, false);
                 assert!(
                     gap < 1e-4,
                     "{what}, {name}, {shards} shards: {tensor} off by {gap:.2e}"
@@ -255,8 +278,25 @@ fn gradients_match_autograd_on_the_default_shape() {
         class_weights: [3.0, 1.0, 1.0],
         occupied_weight: 1.0,
     };
-    let (gap, tensor) = worst_gap(&cfg, &obj, 3, 2, Simd::detect());
+    let (gap, tensor) = worst_gap(&cfg, &obj, 3, 2, Simd::detect(), false);
     assert!(gap < 1e-4, "{tensor} off by {gap:.2e}");
+}
+
+/// A prior with distance bands, fixed and trained: the trained weights' gradient is held to
+/// autograd's like every tensor's.
+#[test]
+fn a_banded_prior_and_its_trained_weights_match_autograd() {
+    let mut cfg = class_model(odd(), 2.0);
+    cfg.prior_edges = vec![2.0, 5.0, 9.0];
+    cfg.prior_weights = vec![3.0, 1.5, 0.8, 0.3];
+    let obj = Objective {
+        class_weights: [3.0, 1.0, 0.5],
+        occupied_weight: 1.0,
+    };
+    for learn in [false, true] {
+        let (gap, tensor) = worst_gap(&cfg, &obj, 5, 2, Simd::detect(), learn);
+        assert!(gap < 1e-4, "learn {learn}: {tensor} off by {gap:.2e}");
+    }
 }
 
 /// Whole AdamW updates: the fused optimiser and the reference one from the same start stay
@@ -276,7 +316,7 @@ fn two_hundred_updates_follow_the_reference() {
     let dev = Device::Cpu;
     let varmap = varmap_from(&cfg, &tensors, &dev).unwrap();
     let mut opt = AdamW::new(optimised(&varmap).unwrap(), adam).unwrap();
-    let mut fused = Fused::new(&cfg, &tensors, 2).unwrap();
+    let mut fused = Fused::new(&cfg, &tensors, 2, false).unwrap();
     let (mut first, mut last) = (Vec::new(), Vec::new());
     for step in 0..200u64 {
         let (pixels, visible) = batch(&cfg, 4, 100 + step);
@@ -340,7 +380,7 @@ fn a_run_is_the_same_on_one_thread_and_on_two() {
             .build()
             .unwrap();
         pool.install(|| {
-            let mut f = Fused::new(&cfg, &tensors, 2).unwrap();
+            let mut f = Fused::new(&cfg, &tensors, 2, false).unwrap();
             let mut out: Vec<f32> = (0..5)
                 .map(|step| {
                     let (pixels, visible) = batch(&cfg, 6, step);

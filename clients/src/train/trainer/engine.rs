@@ -56,6 +56,11 @@ impl Engine {
         device: &Device,
     ) -> Result<Self> {
         Ok(match backend {
+            Backend::Reference if cfg.learn_prior => {
+                return Err(TrainError::Invalid(
+                    "the reference backend trains no prior weights: use the fused one".into(),
+                ))
+            }
             Backend::Reference => {
                 let varmap = params::varmap_from(&cfg.model, tensors, device)?;
                 let opt = AdamW::new(params::optimised(&varmap)?, cfg.adamw)?;
@@ -68,7 +73,8 @@ impl Engine {
                             .into(),
                     ));
                 }
-                Engine::Fused(Box::new(Fused::new(&cfg.model, tensors, shards)?))
+                let fused = Fused::new(&cfg.model, tensors, shards, cfg.learn_prior)?;
+                Engine::Fused(Box::new(fused))
             }
         })
     }
@@ -89,6 +95,14 @@ impl Engine {
         match self {
             Engine::Reference { opt, .. } => opt.load_state(m, steps, path),
             Engine::Fused(f) => f.load_moments(m, steps),
+        }
+    }
+
+    /// The trained prior weights, None when they are not trained.
+    pub fn prior_weights(&self) -> Option<Vec<f32>> {
+        match self {
+            Engine::Fused(f) if f.learns_prior() => Some(f.prior_weights()),
+            _ => None,
         }
     }
 
@@ -114,7 +128,8 @@ impl Engine {
         }
     }
 
-    /// The model on the current weights.
+    /// The model on the current weights (its config's prior weights stay the run's: the
+    /// forward does not read them).
     pub fn model(&self, cfg: &TrainConfig, mode: Mode, device: &Device) -> Result<Mae> {
         let vb = match self {
             Engine::Reference { varmap, .. } => VarBuilder::from_varmap(varmap, DType::F32, device),

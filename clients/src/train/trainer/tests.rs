@@ -438,3 +438,56 @@ fn a_class_logit_model_learns_more_than_the_class_frequencies() {
         "{after} is not below the prior's {constant}"
     );
 }
+
+/// A trained, banded prior: its weights move, resume continues them exactly (they come back
+/// from the checkpoint's config, not the run's starting values), and the export's config
+/// carries them for the server.
+#[test]
+fn a_trained_banded_prior_moves_resumes_exactly_and_is_exported() {
+    let dev = Device::Cpu;
+    let cfg = || {
+        let mut c = tiny_config(6);
+        c.model.output = mapmae::model::config::OutputKind::ClassLogits;
+        c.model.nearest_prior = 1.0;
+        c.model.prior_edges = vec![2.0, 6.0];
+        c.model.prior_weights = vec![1.0; 3];
+        c.learn_prior = true;
+        c.schedule.base_lr = 5e-2;
+        c
+    };
+    let mut straight = Trainer::new(cfg(), &Start::Scratch, tiny_data(true), &dev).unwrap();
+    let want: Vec<f32> = (0..6).map(|_| straight.step().unwrap().loss).collect();
+    let learnt = straight.model_config().prior_weights;
+    assert!(learnt.iter().any(|&w| (w - 1.0).abs() > 1e-3), "{learnt:?}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("checkpoint");
+    let mut first = Trainer::new(cfg(), &Start::Scratch, tiny_data(true), &dev).unwrap();
+    let mut got: Vec<f32> = (0..3).map(|_| first.step().unwrap().loss).collect();
+    first.save_checkpoint(&ckpt).unwrap();
+    drop(first);
+    let mut resumed = Trainer::resume(&ckpt, tiny_data(true), &dev).unwrap();
+    assert_eq!(
+        resumed.config(),
+        &cfg(),
+        "the run's config keeps the starting weights"
+    );
+    got.extend((0..3).map(|_| resumed.step().unwrap().loss));
+    assert_eq!(got, want);
+    assert_eq!(resumed.model_config().prior_weights, learnt);
+    let out = dir.path().join("out");
+    resumed.export(&out).unwrap();
+    let exported = MaeConfig::from_file(&out.join("config.json")).unwrap();
+    assert_eq!(exported.prior_weights, learnt);
+    // The reference backend does not train prior weights, and says so.
+    let err = Trainer::with_backend(
+        cfg(),
+        &Start::Scratch,
+        tiny_data(true),
+        &dev,
+        Backend::Reference,
+    )
+    .err()
+    .expect("refused");
+    assert!(err.to_string().contains("prior"), "{err}");
+}
